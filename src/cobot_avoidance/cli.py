@@ -1,0 +1,122 @@
+"""``cobot-avoid``: run the paper's scenarios from the command line.
+
+Exit status: 0 on success, 2 on bad input (one line ``error: <field>: <what> (<allowed>)``),
+1 on an internal error. This module parses, dispatches and prints; the work is in the library.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import traceback
+from pathlib import Path
+
+from .errors import InputError
+
+EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a usage mistake as one ``error:`` line and exit status 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        raise InputError("arguments", message, f"see `{self.prog} --help`")
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="cobot-avoid", description="Adaptive obstacle avoidance for UR-class cobots (Scalera et al. 2021).")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+    sub.required = True
+    run = sub.add_parser("run", help="run one scenario and print its metrics")
+    run.add_argument("scenario", help="built-in name (fixed-pose, linear-path) or a scenario TOML path")
+    run.add_argument("--mode", default="I", help="perturbation mode: I, II or III (default I)")
+    run.add_argument("--no-avoidance", action="store_true", help="same law without the perturbation term")
+    run.add_argument("--saturation", default=None, help="clip (per joint, the paper) or scale (keep direction)")
+    run.add_argument("--json", type=Path, help="write the metrics as one JSON object")
+    run.add_argument("--trajectory", type=Path, help="write the recorded arrays to an .npz file")
+    table = sub.add_parser("table", help="run both scenarios in the three modes; print Tables 3 and 4 beside the paper's")
+    table.add_argument("--json", type=Path, help="write all metrics as a JSON list")
+    return parser
+
+
+def _json_value(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def _run_one(scenario_name: str, mode: str, avoidance: bool, saturation: str | None):
+    from dataclasses import replace
+
+    from .controller import Mode
+    from .metrics import compute_metrics
+    from .params import SATURATIONS
+    from .scenarios import load_scenario
+    from .simulate import simulate
+
+    mode = Mode.parse(mode).value
+    scenario = load_scenario(scenario_name)
+    params = scenario.params
+    if saturation is not None:
+        if saturation not in SATURATIONS:
+            raise InputError("--saturation", f"unknown value {saturation!r}", "clip or scale")
+        params = replace(params, saturation=saturation)
+    traj = simulate(scenario, mode, avoidance, params=params)
+    return traj, compute_metrics(traj)
+
+
+def _cmd_run(args) -> int:
+    from .report import run_table
+
+    traj, metrics = _run_one(args.scenario, args.mode, not args.no_avoidance, args.saturation)
+    print(run_table([metrics]))
+    if args.json:
+        args.json.write_text(json.dumps({k: _json_value(v) for k, v in metrics.as_dict().items()}, indent=2) + "\n")
+    if args.trajectory:
+        traj.save_npz(args.trajectory)
+    return EXIT_OK
+
+
+def _cmd_table(args) -> int:
+    from .report import paper_comparison_table
+
+    everything = []
+    for k, scenario in enumerate(("fixed-pose", "linear-path")):
+        rows = [_run_one(scenario, mode, True, None)[1] for mode in ("I", "II", "III")]
+        everything.extend(rows)
+        if k:
+            print()
+        print(paper_comparison_table(scenario, rows))
+    print("\nL: end-effector path length; |qd|, |qdd|: maxima of the joint speed and acceleration norms "
+          "(q̈ by finite difference);\ncycle: mean wall time of one controller step (the paper: Matlab, i7 1.8 GHz); "
+          "mesh dist: minimum distance obstacle - UR5 collision meshes.")
+    if args.json:
+        args.json.write_text(json.dumps([{k: _json_value(v) for k, v in m.as_dict().items()} for m in everything], indent=2) + "\n")
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = _build_parser().parse_args(argv)
+        if args.command == "run":
+            return _cmd_run(args)
+        return _cmd_table(args)
+    except InputError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_INPUT
+    except OSError as err:  # unwritable output path and the like: the user's to fix
+        name = getattr(err, "filename", None) or "file"
+        print(f"error: {name}: {err.strerror or err} (a writable path)", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        return 130
+    except Exception:  # noqa: BLE001 - a bug of ours, not the user's
+        print("internal error (please report):", file=sys.stderr)
+        traceback.print_exc()
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

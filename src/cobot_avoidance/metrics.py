@@ -1,0 +1,79 @@
+"""Metrics of a run: the paper's L, ‖q̇‖max, ‖q̈‖max, plus clearance, mesh distance, errors, timing."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .simulate import Trajectory
+
+#: Keys of the ``--json`` output, in order.
+METRIC_KEYS = (
+    "scenario", "mode", "avoidance", "duration_s", "dt_s", "steps", "path_length_mm", "qd_norm_max",
+    "qdd_norm_max", "cycle_time_ms_mean", "cycle_time_ms_p99", "min_clearance_m", "min_mesh_distance_m",
+    "collided", "max_position_deviation_mm", "final_position_error_mm", "final_orientation_error_rad",
+)
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Summary of one run (units in the names: mm, m, s, ms, rad/s, rad/s²)."""
+
+    scenario: str
+    mode: str
+    avoidance: bool
+    duration_s: float
+    dt_s: float
+    steps: int
+    path_length_mm: float
+    qd_norm_max: float
+    qdd_norm_max: float
+    cycle_time_ms_mean: float
+    cycle_time_ms_p99: float
+    min_clearance_m: float
+    min_mesh_distance_m: float
+    collided: bool
+    max_position_deviation_mm: float
+    final_position_error_mm: float
+    final_orientation_error_rad: float
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        return {k: d[k] for k in METRIC_KEYS}
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+def compute_metrics(traj: Trajectory, final_desired_position: np.ndarray | None = None) -> Metrics:
+    """Compute the metrics of a trajectory.
+
+    * path length L: Σ |p[k+1] − p[k]| over the recorded end-effector positions, final pose
+      included, in [mm];
+    * ‖q̈‖: finite difference (q̇[k+1] − q̇[k]) / dt of the applied commands, q̇ = 0 before the run;
+    * deviation: |p[k] − p_d[k]|; final errors at t = N·dt against the task's desired pose there.
+    """
+    n = len(traj.t)
+    pos = np.vstack([traj.ee_pos, traj.final_ee_pos[None, :]])
+    path = float(np.sum(np.linalg.norm(np.diff(pos, axis=0), axis=1))) * 1e3
+    qd_norm = np.linalg.norm(traj.qd, axis=1)
+    qdd = np.diff(np.vstack([np.zeros((1, traj.qd.shape[1])), traj.qd]), axis=0) / traj.dt
+    qdd_norm = np.linalg.norm(qdd, axis=1)
+    dev = np.linalg.norm(traj.ee_pos - traj.ee_pos_desired, axis=1) * 1e3
+    p_final_d = traj.ee_pos_desired[-1] if final_desired_position is None else final_desired_position
+    final_pos_err = float(np.linalg.norm(traj.final_ee_pos - p_final_d)) * 1e3
+    final_rot_err = float(np.linalg.norm(pin.log3(traj.ee_rot_desired.T @ traj.final_ee_rot)))
+    ct = traj.cycle_time * 1e3
+    mesh_min = float(np.min(traj.mesh_distance)) if n else float("inf")
+    return Metrics(
+        scenario=traj.scenario, mode=traj.mode, avoidance=bool(traj.avoidance), duration_s=n * traj.dt,
+        dt_s=traj.dt, steps=n, path_length_mm=path, qd_norm_max=float(qd_norm.max()),
+        qdd_norm_max=float(qdd_norm.max()), cycle_time_ms_mean=float(ct.mean()),
+        cycle_time_ms_p99=float(np.percentile(ct, 99)), min_clearance_m=float(np.min(traj.clearance)),
+        min_mesh_distance_m=mesh_min, collided=bool(mesh_min <= 0.0),
+        max_position_deviation_mm=float(dev.max()), final_position_error_mm=final_pos_err,
+        final_orientation_error_rad=final_rot_err,
+    )

@@ -1,0 +1,147 @@
+"""The simulation loop: eq. (5) integration at dt, obstacles at constant velocity, recording.
+
+Nothing here changes the law: each cycle calls :meth:`Controller.step` and integrates its command.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .collision import MeshDistance
+from .controller import Controller, Mode
+from .params import Params
+from .robot import Robot
+from .scenarios import Scenario
+from .tasks import Task
+
+
+@dataclass
+class Trajectory:
+    """Everything recorded during a run; arrays indexed by step k at time t[k] = k·dt.
+
+    Attributes:
+        scenario: The scenario name.
+        mode: ``"I"``, ``"II"`` or ``"III"``.
+        avoidance: Whether the perturbation term was on.
+        dt: Step, in [s].
+        t: (N,) time, in [s].
+        q: (N, 6) joint configuration, in [rad].
+        qd: (N, 6) command applied over [t, t + dt], in [rad/s]; q[k+1] = q[k] + qd[k]·dt.
+        ee_pos: (N, 3) end-effector position, in [m].
+        ee_rot: (N, 3, 3) end-effector orientation.
+        ee_pos_desired: (N, 3) desired position, in [m].
+        ee_rot_desired: (3, 3) desired orientation (held constant by both task kinds).
+        final_ee_pos, final_ee_rot: Pose after the last command, at t = N·dt.
+        obstacle_pos: (N, M, 3) obstacle centres, in [m].
+        obstacle_radius: (M,) radii, in [m].
+        safety_radius: (N,) r of the pair at minimum distance, in [m].
+        activation: (N,) a_v.
+        closest_distance: (N,) d_o of the pair at minimum distance, in [m].
+        active_link: (N,) segment index 0–7 receiving the repulsion, −1 when none.
+        clearance: (N,) minimum d_o over all segments (base included) and obstacles, in [m].
+        mesh_distance: (N,) signed distance obstacles – collision meshes, in [m].
+        saturated: (N,) whether saturation acted.
+        cycle_time: (N,) wall time of the controller step alone, in [s].
+    """
+
+    scenario: str
+    mode: str
+    avoidance: bool
+    dt: float
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    ee_pos: np.ndarray
+    ee_rot: np.ndarray
+    ee_pos_desired: np.ndarray
+    ee_rot_desired: np.ndarray
+    final_q: np.ndarray
+    final_ee_pos: np.ndarray
+    final_ee_rot: np.ndarray
+    obstacle_pos: np.ndarray
+    obstacle_radius: np.ndarray
+    safety_radius: np.ndarray
+    activation: np.ndarray
+    closest_distance: np.ndarray
+    active_link: np.ndarray
+    clearance: np.ndarray
+    mesh_distance: np.ndarray
+    saturated: np.ndarray
+    cycle_time: np.ndarray
+
+    NPZ_KEYS = ("t", "q", "qd", "ee_pos", "ee_rot", "ee_pos_desired", "obstacle_pos", "obstacle_radius",
+                "safety_radius", "activation", "closest_distance", "active_link")
+
+    def save_npz(self, path) -> None:
+        """Write the trajectory arrays named in the command-line contract to an ``.npz`` file."""
+        np.savez_compressed(path, **{k: getattr(self, k) for k in self.NPZ_KEYS})
+
+
+def simulate(scenario: Scenario, mode: "Mode | str" = Mode.I, avoidance: bool = True,
+             params: Params | None = None, robot: Robot | None = None,
+             mesh_distance: bool = True) -> Trajectory:
+    """Run a scenario through the controller.
+
+    Args:
+        scenario: The case to run.
+        mode: Perturbation mode.
+        avoidance: ``False`` runs the same law without the perturbation term.
+        params: Overrides the scenario's parameters (its ``dt`` is used as the step).
+        robot: A loaded robot to reuse (must match ``scenario.robot``).
+        mesh_distance: Also measure the distance to the collision meshes at each step.
+    """
+    params = params if params is not None else scenario.params
+    robot = robot if robot is not None else Robot.load(scenario.robot)
+    ctrl = Controller(robot, params, mode, avoidance)
+    dt = params.dt
+    n = scenario.steps
+    q = np.array(scenario.q0, dtype=float)
+    pose0 = robot.ee_pose(q)
+    task = Task(scenario.task_kind, pose0.translation.copy(), pose0.rotation.copy(),
+                np.asarray(scenario.displacement, float), scenario.duration)
+    m = len(scenario.obstacles)
+    radii = np.array([o.radius for o in scenario.obstacles]) if m else np.zeros(0)
+    mesh = MeshDistance(robot, radii) if (mesh_distance and m) else None
+
+    rec = {
+        "q": np.empty((n, 6)), "qd": np.empty((n, 6)), "ee_pos": np.empty((n, 3)),
+        "ee_rot": np.empty((n, 3, 3)), "ee_pos_desired": np.empty((n, 3)),
+        "obstacle_pos": np.empty((n, m, 3)), "safety_radius": np.zeros(n), "activation": np.zeros(n),
+        "closest_distance": np.full(n, np.inf), "active_link": np.full(n, -1, dtype=np.int64),
+        "clearance": np.full(n, np.inf), "mesh_distance": np.full(n, np.inf),
+        "saturated": np.zeros(n, dtype=bool), "cycle_time": np.empty(n),
+    }
+    clock = time.perf_counter
+    for k in range(n):
+        t = k * dt
+        target = task.target(t)
+        obstacles = scenario.obstacles_at(t)
+        t0 = clock()
+        res = ctrl.step(q, target, obstacles)
+        rec["cycle_time"][k] = clock() - t0
+        rec["q"][k] = q
+        rec["qd"][k] = res.qd
+        rec["ee_pos"][k] = res.ee_position
+        rec["ee_rot"][k] = res.ee_rotation
+        rec["ee_pos_desired"][k] = target.position
+        rec["obstacle_pos"][k] = obstacles.positions
+        rec["safety_radius"][k] = res.safety_radius
+        rec["activation"][k] = res.activation
+        rec["active_link"][k] = res.active_segment
+        rec["saturated"][k] = res.saturated
+        if res.pair is not None:
+            rec["closest_distance"][k] = res.pair.distance
+            rec["clearance"][k] = res.clearance
+        if mesh is not None:
+            rec["mesh_distance"][k] = mesh.distance(q, obstacles.positions)
+        q = q + res.qd * dt  # eq. (5)
+    final = robot.ee_pose(q)
+    return Trajectory(
+        scenario=scenario.name, mode=ctrl.mode.value, avoidance=avoidance, dt=dt,
+        t=np.arange(n) * dt, ee_rot_desired=task.rotation, final_q=q,
+        final_ee_pos=final.translation.copy(), final_ee_rot=final.rotation.copy(),
+        obstacle_radius=radii, **rec,
+    )
