@@ -1,0 +1,246 @@
+"""Fixtures, options and the summary of the benchmark suite (issue 4).
+
+Run from the repository root::
+
+    python -m pytest benchmarks --benchmark-json=bench.json
+
+The suite is outside the default test run (``testpaths = ["tests"]``). Every timed case puts its
+figures (median, p95, p99 in µs, ratio to the reference operation, the scene) into
+``benchmark.extra_info``, so they land in the JSON file; the table of :mod:`summarize` is printed
+at the end of the run.
+
+Options (short settings for a correctness run: ``--bench-time=0.05 --bench-run-rounds=1``):
+
+* ``--bench-time``: seconds of timed rounds aimed at per step/phase case (rounds are calibrated);
+* ``--bench-min-rounds`` / ``--bench-max-rounds``: bounds on those rounds;
+* ``--bench-warmup``: untimed calls before timing;
+* ``--bench-run-rounds``: repetitions of the whole 2000-step run.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import summarize
+from cobot_avoidance import Obstacles, Params, Robot, Target, segment_sphere_distances
+from cobot_avoidance.scenarios import load_scenario
+from cobot_avoidance.shaping import safety_radius
+
+#: Obstacle counts of the step benchmarks.
+N_OBSTACLES = (1, 10, 100, 1000, 10000)
+MODES = ("I", "II", "III")
+#: Seed of the obstacle scenes; scene N uses SEED + N.
+SEED = 20210601
+OBSTACLE_RADIUS = 0.05     # [m], PARAMETERS.md
+ACTIVE_SPEED = 0.25        # [m/s], speed of the obstacles placed inside the influence radius
+SPREAD = (0.1, 1.0)        # [m], d_o of the other obstacles from the nearest link axis
+
+_ROWS = pytest.StashKey[list]()
+
+
+def pytest_addoption(parser):
+    group = parser.getgroup("cobot_avoidance benchmarks")
+    group.addoption("--bench-time", type=float, default=1.0,
+                    help="seconds of timed rounds per step/phase case (default 1.0)")
+    group.addoption("--bench-min-rounds", type=int, default=200, help="minimum rounds per case (default 200)")
+    group.addoption("--bench-max-rounds", type=int, default=20000, help="maximum rounds per case (default 20000)")
+    group.addoption("--bench-warmup", type=int, default=200, help="untimed warm-up calls (default 200)")
+    group.addoption("--bench-run-rounds", type=int, default=5,
+                    help="repetitions of the whole 2000-step fixed-pose run (default 5)")
+
+
+def pytest_configure(config):
+    config.stash[_ROWS] = []
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    rows = config.stash.get(_ROWS, [])
+    if rows:
+        terminalreporter.section("cobot_avoidance benchmark summary (issue 4 targets reported, not asserted)")
+        terminalreporter.write_line(summarize.format_tables(rows))
+
+
+# --------------------------------------------------------------------------------------- scene
+
+
+@pytest.fixture(scope="session")
+def robot() -> Robot:
+    return Robot.load("ur5")
+
+
+@pytest.fixture(scope="session")
+def scenario():
+    return load_scenario("fixed-pose")
+
+
+@pytest.fixture(scope="session")
+def params(scenario) -> Params:
+    return scenario.params
+
+
+@pytest.fixture(scope="session")
+def q0(scenario) -> np.ndarray:
+    """q₀ of PARAMETERS.md, in [rad]."""
+    return np.array(scenario.q0, dtype=float)
+
+
+@pytest.fixture(scope="session")
+def target(robot, q0) -> Target:
+    """Hold the tool0 pose at q₀."""
+    pose = robot.ee_pose(q0)
+    return Target.hold(pose.translation.copy(), pose.rotation.copy())
+
+
+def make_scene(robot: Robot, q: np.ndarray, n: int, params: Params, seed: int = SEED) -> Obstacles:
+    """A fixed, seeded set of ``n`` spheres (radius 0.05 m) around the arm at ``q``.
+
+    ``max(1, n // 100)`` obstacles are inside the influence radius of a movable link: d_o in
+    [r_min + 0.01, r(0.25 m/s) − 0.01] m from its axis, moving towards it at 0.25 m/s, so the
+    avoidance term is active. The others have d_o in [0.1, 1] m from the nearest link axis (rejection
+    sampling on the exact distance) and random velocities of 0–0.5 m/s.
+    """
+    rng = np.random.default_rng(seed + n)
+    pts = robot.kinematics(q).points
+    sa, sb = robot.segment_endpoints
+    a, b = pts[sa], pts[sb]
+    movable = np.flatnonzero(robot.segment_joints > 0)
+    r_active = safety_radius(ACTIVE_SPEED, params)
+    lo_active, hi_active = params.r_min + 0.01, r_active - 0.01
+
+    def sample(count, segs, d_lo, d_hi):
+        s = rng.choice(segs, count)
+        x = rng.uniform(0.1, 0.9, count)
+        u = rng.normal(size=(count, 3))
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        centre = a[s] + x[:, None] * (b[s] - a[s]) + u * (OBSTACLE_RADIUS + rng.uniform(d_lo, d_hi, count))[:, None]
+        return centre, u
+
+    n_active = max(1, n // 100)
+    pos, vel = [], []
+    while sum(len(p) for p in pos) < n_active:
+        c, u = sample(4 * n_active, movable, lo_active, hi_active)
+        d = segment_sphere_distances(a, b, c, np.full(len(c), OBSTACLE_RADIUS))[0].min(axis=0)
+        keep = (d >= lo_active - 1e-9) & (d <= hi_active + 1e-9)
+        pos.append(c[keep])
+        vel.append(-ACTIVE_SPEED * u[keep])
+    n_rest = n - n_active
+    rest_p, rest_v = [], []
+    while sum(len(p) for p in rest_p) < n_rest:
+        c, _ = sample(2 * n_rest + 8, np.arange(len(sa)), *SPREAD)
+        d = segment_sphere_distances(a, b, c, np.full(len(c), OBSTACLE_RADIUS))[0].min(axis=0)
+        c = c[d >= SPREAD[0]]
+        w = rng.normal(size=c.shape)
+        w *= (rng.uniform(0.0, 0.5, len(c)) / np.linalg.norm(w, axis=1))[:, None]
+        rest_p.append(c)
+        rest_v.append(w)
+    P = np.concatenate(pos)[:n_active]
+    V = np.concatenate(vel)[:n_active]
+    if n_rest:
+        P = np.concatenate([P, np.concatenate(rest_p)[:n_rest]])
+        V = np.concatenate([V, np.concatenate(rest_v)[:n_rest]])
+    order = rng.permutation(n)  # the active ones are not all at the front
+    return Obstacles.from_arrays(P[order], V[order], OBSTACLE_RADIUS)
+
+
+@pytest.fixture(scope="session")
+def scenes(robot, q0, params) -> dict[int, Obstacles]:
+    return {n: make_scene(robot, q0, n, params) for n in N_OBSTACLES}
+
+
+# ------------------------------------------------------------------------------- measurement
+
+
+def percentile_stats(samples_s) -> dict:
+    """median / p95 / p99 / min / mean of per-call times given in [s], returned in [µs]."""
+    us = np.asarray(samples_s, dtype=float) * 1e6
+    return {
+        "median_us": float(np.median(us)), "p95_us": float(np.percentile(us, 95)),
+        "p99_us": float(np.percentile(us, 99)), "min_us": float(us.min()), "mean_us": float(us.mean()),
+        "rounds": int(us.size),
+    }
+
+
+def _reference_call(model, data, q):
+    pin.computeJointJacobians(model, data, q)
+
+
+@pytest.fixture(scope="session")
+def reference(robot, q0) -> dict:
+    """One ``pin.computeJointJacobians(model, data, q)`` call on the UR5, measured at session start.
+
+    51 batches of 500 calls; the median per-call time. Every timed case divides by it, so the
+    ratios compare across machines.
+    """
+    model = robot.model
+    data = model.createData()
+    q = q0.copy()
+    for _ in range(2000):
+        _reference_call(model, data, q)
+    clock = time.perf_counter
+    per_call = []
+    for _ in range(51):
+        t0 = clock()
+        for _ in range(500):
+            _reference_call(model, data, q)
+        per_call.append((clock() - t0) / 500)
+    return {"reference_us": float(np.median(per_call)) * 1e6, "model": model, "data": data, "q": q}
+
+
+@dataclass
+class Bench:
+    """Times a callable through pytest-benchmark and records the figures in ``extra_info``."""
+
+    benchmark: object
+    config: pytest.Config
+    reference_us: float
+
+    def rounds_for(self, fn) -> int:
+        opt = self.config.getoption
+        clock = time.perf_counter
+        t0 = clock()
+        for _ in range(20):
+            fn()
+        per = max((clock() - t0) / 20, 1e-8)
+        return int(np.clip(opt("--bench-time") / per, opt("--bench-min-rounds"), opt("--bench-max-rounds")))
+
+    def measure(self, fn, iterations: int = 1, **info) -> dict:
+        """Warm up, time ``fn`` (one call per round unless ``iterations``), record and return the row."""
+        warmup = self.config.getoption("--bench-warmup")
+        for _ in range(warmup):
+            fn()
+        rounds = self.rounds_for(fn) // iterations
+        self.benchmark.pedantic(fn, rounds=max(rounds, 20), iterations=iterations, warmup_rounds=0)
+        return self.record(self.samples(), **info)
+
+    def samples(self) -> list[float]:
+        stats = getattr(self.benchmark, "stats", None)
+        if stats is None:  # --benchmark-disable
+            return []
+        return list(stats.stats.data)
+
+    def record(self, samples_s, **info) -> dict:
+        row = dict(info)
+        if len(samples_s):
+            row.update(percentile_stats(samples_s))
+            row["ratio_to_reference"] = row["median_us"] / self.reference_us
+            row["p99_over_median"] = row["p99_us"] / row["median_us"]
+        row["reference_us"] = self.reference_us
+        return self.commit(row)
+
+    def commit(self, row: dict) -> dict:
+        checks = summarize.check_targets(row) if "median_us" in row or row.get("kind") in ("run", "peer") else []
+        if checks:
+            row["targets"] = {d: bool(ok) for d, ok in checks}
+        self.benchmark.extra_info.update(row)
+        self.config.stash[_ROWS].append(row)
+        return row
+
+
+@pytest.fixture
+def bench(benchmark, request, reference) -> Bench:
+    return Bench(benchmark, request.config, reference["reference_us"])
