@@ -31,7 +31,7 @@ def _build_parser() -> argparse.ArgumentParser:
     sub.required = True
     run = sub.add_parser("run", help="run one scenario and print its metrics")
     run.add_argument("scenario", help="built-in name (fixed-pose, linear-path) or a scenario TOML path")
-    run.add_argument("--mode", default="I", help="perturbation mode: I, II or III (default I)")
+    run.add_argument("--mode", default=None, help="perturbation mode: I, II or III (default: the scenario's, else I)")
     run.add_argument("--no-avoidance", action="store_true", help="same law without the perturbation term")
     run.add_argument("--saturation", default=None, help="clip (per joint, the paper) or scale (keep direction)")
     run.add_argument("--json", type=Path, help="write the metrics as one JSON object")
@@ -47,7 +47,7 @@ def _json_value(v):
     return v
 
 
-def _run_one(scenario_name: str, mode: str, avoidance: bool, saturation: str | None):
+def _run_one(scenario_name: str, mode: str | None, avoidance: bool, saturation: str | None):
     from dataclasses import replace
 
     from .controller import Mode
@@ -56,8 +56,8 @@ def _run_one(scenario_name: str, mode: str, avoidance: bool, saturation: str | N
     from .scenarios import load_scenario
     from .simulate import simulate
 
-    mode = Mode.parse(mode).value
     scenario = load_scenario(scenario_name)
+    mode = Mode.parse(mode if mode is not None else scenario.mode).value
     params = scenario.params
     if saturation is not None:
         if saturation not in SATURATIONS:
@@ -104,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
             return _cmd_run(args)
         return _cmd_table(args)
     except InputError as err:
-        print(f"error: {err}", file=sys.stderr)
+        print("error: " + " ".join(str(err).split()), file=sys.stderr)  # always one line
         return EXIT_INPUT
     except OSError as err:  # unwritable output path and the like: the user's to fix
         name = getattr(err, "filename", None) or "file"

@@ -36,3 +36,9 @@ def suggest(name: str, valid: Iterable[str]) -> str:
     close = difflib.get_close_matches(name, valid, n=1)
     hint = f"did you mean '{close[0]}'? " if close else ""
     return hint + "valid: " + ", ".join(valid)
+
+
+def kind_of(value: object) -> str:
+    """The TOML name of a parsed value's type (``"string"``, ``"boolean"``, ``"array"``…), for messages."""
+    return {bool: "boolean", str: "string", list: "array", tuple: "array", dict: "table", int: "integer",
+            float: "float", type(None): "nothing"}.get(type(value), type(value).__name__)

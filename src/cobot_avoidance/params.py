@@ -1,7 +1,17 @@
 """Controller parameters: one frozen dataclass with the paper's names.
 
 Defaults are Table 2 of the paper and, for what the paper leaves out, the choices recorded in
-``shared/paper/PARAMETERS.md`` (r_min, v_rep, eps, lambda_max).
+``shared/paper/PARAMETERS.md`` (r_min, v_rep, eps, lambda_max). Every field is checked once, when
+the instance is built; a bad value raises :class:`~cobot_avoidance.errors.InputError` naming the
+field and the allowed range.
+
+Presets (:meth:`Params.preset`, TOML ``[params] preset = "safe"``):
+
+* ``"paper"`` (the default, ``Params()``): distances d_o and the radii r_min, r_inf, r_sup are
+  measured from each link's *axis* segment, and the perturbation is added to CLIK, eq. (11);
+* ``"safe"``: d_o and the radii are measured from the surface of each link's capsule fitted to
+  the robot's collision meshes (``link_radius = "capsule"``, :mod:`cobot_avoidance.link_radii`),
+  and the law is ``SAFE_LAW`` (see :data:`PRESETS`).
 """
 
 from __future__ import annotations
@@ -10,10 +20,49 @@ import math
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
-from .errors import InputError, suggest
+from .errors import InputError, kind_of, suggest
 
 RADIUS_SPEEDS = ("obstacle", "relative")
 SATURATIONS = ("clip", "scale")
+#: Where d_o and the safety radii are measured from: the link's axis (the paper) or the surface of
+#: the capsule fitted to the link's collision meshes.
+LINK_RADII = ("axis", "capsule")
+#: Combination of the end-effector task and the repulsion: ``"paper"`` adds them (eqs. 11, 14, 16);
+#: ``"priority"`` gives the repulsion priority with the end-effector task in its null space.
+LAWS = ("paper", "priority")
+
+#: Named parameter sets; a preset is the defaults with these fields replaced.
+PRESETS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "safe": {"link_radius": "capsule", "law": "priority"},
+}
+
+#: Allowed range of each real field: (lower, lower is strict, upper), in the field's SI unit.
+#: The upper bounds only reject values that cannot be a setting for an arm (typing mistakes such as
+#: 1e30), so that no product in the step overflows.
+_RANGES: dict[str, tuple[float, bool, float]] = {
+    "r_inf": (0.0, True, 10.0),
+    "r_sup": (0.0, True, 10.0),
+    "v_inf": (0.0, False, 100.0),
+    "v_sup": (0.0, True, 100.0),
+    "r_min": (0.0, True, 10.0),
+    "v_rep": (0.0, False, 100.0),
+    "k_e": (0.0, True, 1e4),
+    "eps": (0.0, True, 10.0),
+    "lambda_max": (0.0, False, 10.0),
+    "qd_max": (0.0, True, 100.0),
+    "dt": (0.0, True, 1.0),
+    "sensor_timeout": (0.0, True, 3600.0),
+}
+_UNITS = {"r_inf": "m", "r_sup": "m", "r_min": "m", "v_inf": "m/s", "v_sup": "m/s", "v_rep": "m/s",
+          "k_e": "1/s", "eps": "", "lambda_max": "", "qd_max": "rad/s", "dt": "s", "sensor_timeout": "s"}
+_CHOICES = {"radius_speed": RADIUS_SPEEDS, "saturation": SATURATIONS, "link_radius": LINK_RADII, "law": LAWS}
+
+
+def _range_text(name: str) -> str:
+    lo, strict, hi = _RANGES[name]
+    unit = _UNITS[name]
+    return f"{lo:g} {'<' if strict else '<='} {name} <= {hi:g}" + (f" {unit}" if unit else "")
 
 
 @dataclass(frozen=True)
@@ -27,7 +76,8 @@ class Params:
         v_sup: Upper speed of the radius ramp, in [m/s].
         r_min: Distance at and below which the activation factor is 1, in [m] (eq. 13).
         v_rep: Magnitude of the repulsive velocity, in [m/s] (eq. 11).
-        k_e: CLIK gain, K = k_e I, in [1/s] (eq. 11).
+        k_e: CLIK gain, K = k_e I, in [1/s] (eq. 11). k_e·dt ≤ 1 so that the discrete loop does not
+            overshoot.
         eps: Singular-value threshold below which damping starts, in the Jacobian's units (eq. 4).
         lambda_max: Maximum damping factor (eq. 4).
         qd_max: Joint-speed saturation threshold, in [rad/s].
@@ -36,6 +86,12 @@ class Params:
             ``"relative"`` uses the speed of the obstacle relative to the link point P_r.
         saturation: ``"clip"`` clips each joint speed to ±qd_max (the paper); ``"scale"`` scales
             the whole vector so its largest entry is qd_max, keeping its direction.
+        link_radius: ``"axis"`` measures d_o and the radii from each link's axis segment (the
+            paper); ``"capsule"`` from the surface of the capsule fitted to its collision meshes.
+        law: ``"paper"`` adds the repulsion to CLIK (eqs. 11, 14, 16); ``"priority"`` gives the
+            repulsion priority, with the end-effector task in its null space.
+        sensor_timeout: Obstacle data older than this puts the controller in a protective stop,
+            in [s].
     """
 
     r_inf: float = 0.09
@@ -51,52 +107,81 @@ class Params:
     dt: float = 1e-3
     radius_speed: str = "obstacle"
     saturation: str = "clip"
+    link_radius: str = "axis"
+    law: str = "paper"
+    sensor_timeout: float = 0.05
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            value = getattr(self, f.name)
-            if f.type == "float" or f.type is float:
+            name, value = f.name, getattr(self, f.name)
+            if name in _RANGES:
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
-                    raise InputError(f.name, f"must be a number, got {type(value).__name__}", "a finite real")
+                    raise InputError(name, f"must be a number, got {kind_of(value)}", _range_text(name))
+                try:
+                    value = float(value)
+                except OverflowError:
+                    raise InputError(name, "is too large", _range_text(name)) from None
                 if not math.isfinite(value):
-                    raise InputError(f.name, f"must be finite, got {value}", "a finite real")
-                object.__setattr__(self, f.name, float(value))
-        positive = ("r_inf", "r_sup", "r_min", "k_e", "eps", "qd_max", "dt", "v_sup")
-        for name in positive:
-            if getattr(self, name) <= 0:
-                raise InputError(name, f"must be > 0, got {getattr(self, name)}", "> 0")
-        for name in ("v_inf", "v_rep", "lambda_max"):
-            if getattr(self, name) < 0:
-                raise InputError(name, f"must be >= 0, got {getattr(self, name)}", ">= 0")
+                    raise InputError(name, f"must be finite, got {value}", _range_text(name))
+                lo, strict, hi = _RANGES[name]
+                if (value <= lo if strict else value < lo) or value > hi:
+                    raise InputError(name, f"out of range, got {value:g}", _range_text(name))
+                object.__setattr__(self, name, value)
+            else:
+                choices = _CHOICES[name]
+                if not isinstance(value, str):
+                    raise InputError(name, f"must be a string, got {kind_of(value)}",
+                                     "one of: " + ", ".join(choices))
+                if value not in choices:
+                    raise InputError(name, f"unknown value {value!r}", suggest(value, choices))
         if not self.r_min < self.r_inf:
-            raise InputError("r_min", f"must be below r_inf = {self.r_inf}, got {self.r_min}",
+            raise InputError("r_min", f"must be below r_inf = {self.r_inf:g}, got {self.r_min:g}",
                              "0 < r_min < r_inf <= r_sup")
         if not self.r_inf <= self.r_sup:
-            raise InputError("r_sup", f"must be >= r_inf = {self.r_inf}, got {self.r_sup}",
+            raise InputError("r_sup", f"must be >= r_inf = {self.r_inf:g}, got {self.r_sup:g}",
                              "0 < r_min < r_inf <= r_sup")
         if not self.v_inf < self.v_sup:
-            raise InputError("v_sup", f"must be above v_inf = {self.v_inf}, got {self.v_sup}",
+            raise InputError("v_sup", f"must be above v_inf = {self.v_inf:g}, got {self.v_sup:g}",
                              "0 <= v_inf < v_sup")
-        if self.dt > 1.0:
-            raise InputError("dt", f"{self.dt} s is not a control period", "0 < dt <= 1 s")
-        if self.radius_speed not in RADIUS_SPEEDS:
-            raise InputError("radius_speed", f"unknown value {self.radius_speed!r}",
-                             suggest(str(self.radius_speed), RADIUS_SPEEDS))
-        if self.saturation not in SATURATIONS:
-            raise InputError("saturation", f"unknown value {self.saturation!r}",
-                             suggest(str(self.saturation), SATURATIONS))
+        if self.k_e * self.dt > 1.0:
+            raise InputError("k_e", f"k_e·dt = {self.k_e * self.dt:g} makes the discrete CLIK loop overshoot",
+                             f"k_e <= 1/dt = {1.0 / self.dt:g} 1/s")
+
+    @classmethod
+    def preset(cls, name: str, **overrides: Any) -> "Params":
+        """The named parameter set (:data:`PRESETS`), with ``overrides`` applied on top.
+
+        ``Params.preset("paper")`` equals ``Params()``; ``Params.preset("safe")`` measures from the
+        fitted capsules' surfaces and uses the priority law.
+        """
+        if not isinstance(name, str) or name not in PRESETS:
+            raise InputError("preset", f"unknown preset {name!r}", suggest(str(name), PRESETS))
+        return cls.from_mapping({**PRESETS[name], **overrides}, prefix="")
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any], base: "Params | None" = None, prefix: str = "params") -> "Params":
-        """Build from a mapping (e.g. a TOML table), rejecting unknown keys by name."""
+        """Build from a mapping (e.g. a TOML table), rejecting unknown keys by name.
+
+        A ``preset`` key selects the starting values (:data:`PRESETS`); the other keys override it.
+        """
+        pre = f"{prefix}." if prefix else ""
         names = {f.name for f in fields(cls)}
+        values = dict(values)
+        if "preset" in values:
+            name = values.pop("preset")
+            if not isinstance(name, str) or name not in PRESETS:
+                raise InputError(f"{pre}preset", f"unknown preset {name!r}", suggest(str(name), PRESETS))
+            values = {**PRESETS[name], **values}
         for key in values:
             if key not in names:
-                raise InputError(f"{prefix}.{key}", "unknown parameter", suggest(key, names))
+                hint = suggest(key, names | {"preset"})
+                if key == "mode":
+                    hint = "the mode is the scenario's top-level `mode` or --mode, not a parameter; " + hint
+                raise InputError(f"{pre}{key}", "unknown parameter", hint)
         try:
             return replace(base or cls(), **values)
         except InputError as err:
-            raise InputError(f"{prefix}.{err.field}", err.problem, err.allowed) from None
+            raise InputError(f"{pre}{err.field}", err.problem, err.allowed) from None
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
