@@ -122,10 +122,10 @@ def format_tables(rows: list[dict]) -> str:
         for r in peers:
             if r.get("ratio_pink_over_ours") is not None:
                 target, verdict = _verdict(r)
-                out.append(f"ratio pink / {r['ratio_against']} per-step median: {r['ratio_pink_over_ours']:.1f}x"
+                out.append(f"ratio {r['controller']} / {r['ratio_against']} per-step median: {r['ratio_pink_over_ours']:.1f}x"
                            f"  (target {target}: {verdict})")
                 if r.get("pink_update_median_us") is not None:
-                    out.append(f"  pink step = Configuration.update (FK + Coal distances) {r['pink_update_median_us']:.1f} µs"
+                    out.append(f"  {r['controller']} step = Configuration.update (FK + Coal distances) {r['pink_update_median_us']:.1f} µs"
                                f" + solve_ik {r['pink_solve_median_us']:.1f} µs (medians)")
     return "\n".join(out)
 

@@ -12,11 +12,16 @@ pink's problem (pink 4.4, QP solved by daqp through qpsolvers):
 * ``FrameTask("tool0")`` holding the initial pose, task gain k_e·dt = 0.02 (one step of a
   first-order CLIK with k_e = 20 s⁻¹, as ours), position and orientation costs 1;
 * ``ConfigurationLimit`` and ``VelocityLimit`` at π rad/s per joint;
-* ``SelfCollisionBarrier`` on a copy of the URDF collision model to which the obstacle is added as
-  a ``coal.Sphere`` geometry attached to the universe (joint 0), with one collision pair per
-  *movable* link geometry (the fixed base cannot be pushed, as in our law); d_min = r(0.25 m/s) −
-  r_min = 0.0625 m between the mesh and the sphere's surface (our safety radius, measured from the
-  link's axis, less the link tube radius r_min), barrier gain 20 s⁻¹.
+* ``SelfCollisionBarrier`` on a collision model to which the obstacle is added as a ``coal.Sphere``
+  geometry attached to the universe (joint 0), with one collision pair per *movable* link geometry
+  (the fixed base cannot be pushed, as in our law); barrier gain 20 s⁻¹. Two link geometries:
+
+  - ``pink meshes``: a copy of the URDF collision meshes (what a pink user would load);
+    d_min = r(0.25 m/s) − r_min = 0.0625 m between mesh and sphere surface (our safety radius,
+    measured from the link's axis, less the link tube radius r_min = 0.05 m);
+  - ``pink capsules``: our seven movable segments A–B … F–G as ``coal.Capsule(r_min, length)``
+    on the joint that carries each, with the same d_min, so that the barrier's zero set is our
+    safety radius r from the axis exactly (smooth convex shapes, as the barrier's docstring asks).
 
 What pink cannot express as it is, and what we did instead:
 
@@ -62,6 +67,7 @@ if SOLVER is None:
 WARMUP_STEPS = 50
 BARRIER_GAIN = 20.0  # [1/s]
 OURS = ("ours mode I", "ours mode II", "ours mode III")
+PINK = ("pink meshes", "pink capsules")
 
 
 def _rotation_angle_deg(R: np.ndarray, R0: np.ndarray) -> float:
@@ -105,11 +111,12 @@ def run_ours(robot, scenario, mode: str) -> dict:
 class PinkFixedPose:
     """pink's version of the scene: see the module docstring for every choice."""
 
-    def __init__(self, robot, scenario):
+    def __init__(self, robot, scenario, geometry: str = "meshes"):
         params = scenario.params
         self.dt = params.dt
         self.model = robot.model
-        geom = robot.collision_model.copy()
+        q0 = np.array(scenario.q0, dtype=float)
+        geom = robot.collision_model.copy() if geometry == "meshes" else segment_capsules(robot, q0, params.r_min)
         movable = [g for g in range(geom.ngeoms) if geom.geometryObjects[g].parentJoint > 0]
         radius = float(scenario.obstacles[0].radius)
         self.obstacle_id = geom.addGeometryObject(
@@ -119,7 +126,6 @@ class PinkFixedPose:
         self.geom = geom
         self.n_pairs = len(movable)
         self.d_min = safety_radius(float(np.linalg.norm(scenario.obstacles[0].velocity)), params) - params.r_min
-        q0 = np.array(scenario.q0, dtype=float)
         self._place(scenario.obstacles_at(0.0).positions[0])
         self.configuration = Configuration(self.model, self.model.createData(), q0,
                                            collision_model=geom, collision_data=pin.GeometryData(geom))
@@ -147,12 +153,37 @@ class PinkFixedPose:
         return v, t_update
 
 
-def run_pink(robot, scenario) -> dict:
+def segment_capsules(robot, q0: np.ndarray, radius: float) -> pin.GeometryModel:
+    """Our movable link segments as Coal capsules of ``radius`` (in [m]) on their carrying joints.
+
+    Built from the public control points at ``q0`` (world) and the joint placements there.
+    """
+    data = robot.model.createData()
+    pin.forwardKinematics(robot.model, data, q0)
+    pts = robot.kinematics(q0).points
+    geom = pin.GeometryModel()
+    for seg in robot.segments:
+        if seg.joint == 0:
+            continue
+        a, b = pts[seg.proximal], pts[seg.distal]
+        axis = b - a
+        length = float(np.linalg.norm(axis))
+        z = axis / length
+        x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+        x /= np.linalg.norm(x)
+        world = pin.SE3(np.column_stack([x, np.cross(z, x), z]), 0.5 * (a + b))
+        local = data.oMi[seg.joint].actInv(world)
+        geom.addGeometryObject(pin.GeometryObject(f"capsule_{seg.name}", seg.joint, 0, local,
+                                                  coal.Capsule(radius, length)))
+    return geom
+
+
+def run_pink(robot, scenario, geometry: str = "meshes") -> dict:
     """The fixed-pose scene through pink; per-step times and the judged outcome."""
     dt, n = scenario.params.dt, scenario.steps
     q = np.array(scenario.q0, dtype=float)
     pose0 = robot.ee_pose(q)
-    peer = PinkFixedPose(robot, scenario)
+    peer = PinkFixedPose(robot, scenario, geometry)
     obs0 = scenario.obstacles_at(0.0)
     for _ in range(WARMUP_STEPS):
         peer.step(q, obs0.positions[0])
@@ -177,11 +208,12 @@ def runs() -> dict:
     return {}
 
 
-@pytest.mark.parametrize("who", OURS + ("pink",))
+@pytest.mark.parametrize("who", OURS + PINK)
 def test_fixed_pose_side_by_side(bench, robot, scenario, runs, who):
     """Whole loop timed by pytest-benchmark (judging included); per-step figures in extra_info."""
-    if who == "pink":
-        fn = lambda: run_pink(robot, scenario)  # noqa: E731
+    if who in PINK:
+        geometry = who.split()[1]
+        fn = lambda: run_pink(robot, scenario, geometry)  # noqa: E731
     else:
         mode = who.rsplit(" ", 1)[1]
         fn = lambda: run_ours(robot, scenario, mode)  # noqa: E731
@@ -197,7 +229,7 @@ def test_fixed_pose_side_by_side(bench, robot, scenario, runs, who):
         "max_rotation_deviation_deg": float(r["rotation"].max()), "qp_failures": int(r["failures"]),
         "reference_us": bench.reference_us, "ratio_to_reference": float(np.median(t)) / bench.reference_us,
     }
-    if who == "pink":
+    if who in PINK:
         row["solver"] = SOLVER
         row["pink_version"] = getattr(pink, "__version__", "?")
         row["pink_update_median_us"] = float(np.median(r["update"])) * 1e6
