@@ -19,6 +19,7 @@ Options (short settings for a correctness run: ``--bench-time=0.05 --bench-run-r
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 
@@ -63,6 +64,24 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     if rows:
         terminalreporter.section("cobot_avoidance benchmark summary (issue 4 targets reported, not asserted)")
         terminalreporter.write_line(summarize.format_tables(rows))
+
+
+def pytest_benchmark_update_machine_info(config, machine_info):
+    """Versions, BLAS environment and load average into the JSON's ``machine_info``."""
+    import importlib.metadata as md
+
+    versions = {}
+    for dist in ("numpy", "pin", "coal", "cobot_avoidance", "pin-pink", "daqp", "qpsolvers", "pytest-benchmark"):
+        try:
+            versions[dist] = md.version(dist)
+        except md.PackageNotFoundError:
+            versions[dist] = None
+    machine_info["cobot_avoidance"] = {
+        "versions": versions,
+        "env": {k: os.environ.get(k) for k in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE", "OMP_NUM_THREADS")},
+        "loadavg_at_end": list(os.getloadavg()),
+        "cpu_count": os.cpu_count(),
+    }
 
 
 # --------------------------------------------------------------------------------------- scene
@@ -233,6 +252,7 @@ class Bench:
         return self.commit(row)
 
     def commit(self, row: dict) -> dict:
+        row["loadavg_1min"] = os.getloadavg()[0]  # how quiet the machine was while this case ran
         checks = summarize.check_targets(row) if "median_us" in row or row.get("kind") in ("run", "peer") else []
         if checks:
             row["targets"] = {d: bool(ok) for d, ok in checks}

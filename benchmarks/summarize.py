@@ -64,6 +64,10 @@ def format_tables(rows: list[dict]) -> str:
     ref = next((r for r in rows if r.get("kind") == "reference"), None)
     ref_us = ref["median_us"] if ref else next((r.get("reference_us") for r in rows if r.get("reference_us")), None)
     out.append(f"reference: one pin.computeJointJacobians(model, data, q) on the UR5 = {_f(ref_us, '{:.3f}')} µs (median)")
+    loads = [r["loadavg_1min"] for r in rows if r.get("loadavg_1min") is not None]
+    if loads:
+        out.append(f"1-min load average during the cases: {min(loads):.2f}–{max(loads):.2f} "
+                   "(the suite itself adds ~1: about 1 on a quiet 2-core machine, above ~1.5 other work competes and the figures are noisy)")
 
     header = f"{'case':<34} {'median µs':>10} {'p95 µs':>9} {'p99 µs':>9} {'x ref':>7}  {'target':<40} result"
     steps = [r for r in rows if r.get("kind") in ("step", "reference")]
@@ -145,6 +149,9 @@ def main(argv: list[str] | None = None) -> int:
     mi = data.get("machine_info", {})
     print(f"machine: {mi.get('cpu', {}).get('brand_raw', '?')}, {mi.get('cpu', {}).get('count', '?')} CPUs, "
           f"python {mi.get('python_version', '?')}; run {data.get('datetime', '?')}")
+    extra = mi.get("cobot_avoidance", {})
+    if extra:
+        print(f"versions: {extra.get('versions')}; env: {extra.get('env')}; load average at end: {extra.get('loadavg_at_end')}")
     print(format_tables(rows_from_json(argv[0])))
     return 0
 
