@@ -82,7 +82,7 @@ class Trajectory:
 
 def simulate(scenario: Scenario, mode: "Mode | str" = Mode.I, avoidance: bool = True,
              params: Params | None = None, robot: Robot | None = None,
-             mesh_distance: bool = True) -> Trajectory:
+             mesh_distance: bool = True, mesh_exact_below: float | None = None) -> Trajectory:
     """Run a scenario through the controller.
 
     Args:
@@ -92,6 +92,9 @@ def simulate(scenario: Scenario, mode: "Mode | str" = Mode.I, avoidance: bool = 
         params: Overrides the scenario's parameters (its ``dt`` is used as the step).
         robot: A loaded robot to reuse (must match ``scenario.robot``).
         mesh_distance: Also measure the distance to the collision meshes at each step.
+        mesh_exact_below: Run the exact mesh query only when the fitted-capsule lower bound is
+            below this, in [m], recording the bound otherwise (see :meth:`MeshDistance.distance`):
+            ``mesh_distance`` and its minimum stay exact wherever they are below it.
     """
     params = params if params is not None else scenario.params
     robot = robot if robot is not None else Robot.load(scenario.robot)
@@ -136,7 +139,7 @@ def simulate(scenario: Scenario, mode: "Mode | str" = Mode.I, avoidance: bool = 
             rec["closest_distance"][k] = res.pair.distance
             rec["clearance"][k] = res.clearance
         if mesh is not None:
-            rec["mesh_distance"][k] = mesh.distance(q, obstacles.positions)
+            rec["mesh_distance"][k] = mesh.distance(q, obstacles.positions, mesh_exact_below)
         q = q + res.qd * dt  # eq. (5)
     final = robot.ee_pose(q)
     return Trajectory(

@@ -1,0 +1,74 @@
+"""The randomized approach generator and the safety study (issue 5)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cobot_avoidance.approach import (MESH_EXACT_BELOW, OBSTACLE_RADIUS, TARGET_SEGMENTS, _checker,
+                                      approach_scenario, run_approach, summarize)
+from cobot_avoidance.geometry import segment_sphere_distances
+from cobot_avoidance.link_radii import link_radii
+from cobot_avoidance.params import Params
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_generated_approach_meets_its_specification(ur5, seed):
+    ap = approach_scenario(seed, (0.1, 0.5), ur5)
+    sc = ap.scenario
+    assert sc.task_kind == "hold" and len(sc.obstacles) == 1 and sc.dt == 1e-3
+    ob = sc.obstacles[0]
+    assert ob.radius == OBSTACLE_RADIUS
+    assert 0.1 <= ap.speed <= 0.5 and np.linalg.norm(ob.velocity) == pytest.approx(ap.speed)
+    # reachable, non-singular, no self-intersection, nothing below the floor
+    assert np.all(sc.q0 >= ur5.lower_limit) and np.all(sc.q0 <= ur5.upper_limit)
+    kin = ur5.kinematics(sc.q0)
+    assert np.linalg.svd(kin.ee_jacobian, compute_uv=False)[-1] >= 0.05
+    assert _checker(ur5).self_distance(sc.q0) >= 0.01
+    a, b = ur5.segment_endpoints
+    assert np.all(np.minimum(kin.points[a, 2], kin.points[b, 2])[1:] - link_radii(ur5)[1:] >= 0.0)
+    # aimed at a point of a movable segment beyond the shoulder
+    assert ap.segment in TARGET_SEGMENTS
+    s = ur5.segments[ap.segment]
+    d, _ = segment_sphere_distances(kin.points[[s.proximal]], kin.points[[s.distal]], ap.target[None, :], np.zeros(1))
+    assert d[0, 0] < 1e-12
+    offset = ap.target - ob.position
+    assert np.linalg.norm(np.cross(offset, ob.velocity)) < 1e-9 * np.linalg.norm(ob.velocity)
+    assert offset @ ob.velocity > 0.0  # moving towards it
+    # starting outside every region of influence, of both presets, and above the floor
+    d0, _ = segment_sphere_distances(kin.points[a], kin.points[b], ob.position[None, :], np.array([ob.radius]))
+    assert np.all(d0[:, 0] - link_radii(ur5) > Params().r_sup)
+    assert ob.position[2] >= ob.radius
+    # the run lasts until the sphere is as far beyond the arm on the other side
+    end = ob.position + ob.velocity * sc.duration
+    d1, _ = segment_sphere_distances(kin.points[a], kin.points[b], end[None, :], np.array([ob.radius]))
+    assert np.all(d1[:, 0] - link_radii(ur5) > Params().r_sup - 0.01)
+
+
+def test_same_seed_same_scenario_and_different_seeds_differ(ur5):
+    a, b, c = (approach_scenario(s, (0.1, 0.5), ur5) for s in (3, 3, 4))
+    assert np.array_equal(a.scenario.q0, b.scenario.q0) and np.array_equal(a.target, b.target)
+    assert a.speed == b.speed
+    assert not np.array_equal(a.scenario.q0, c.scenario.q0)
+
+
+def test_segments_aimed_at_cover_all_links_beyond_the_shoulder(ur5):
+    seen = {approach_scenario(s, (0.1, 0.5), ur5).segment for s in range(40)}
+    assert seen == set(TARGET_SEGMENTS)
+
+
+def test_without_avoidance_the_sphere_hits_the_still_arm(ur5):
+    ap = approach_scenario(4, (0.4, 0.5), ur5)
+    res = run_approach(ap, "I", False, ur5)
+    assert res.collided and res.min_mesh_distance_m < -0.01
+    assert res.min_mesh_distance_m < MESH_EXACT_BELOW  # measured exactly, not bounded
+
+
+def test_summary_counts_collisions_and_names_the_worst(ur5):
+    from cobot_avoidance.approach import ApproachResult
+
+    rows = [ApproachResult(s, "I", True, 0.3, 4, dist, dist <= 0, "forearm_link_0", 0.01, 1.0, 0.0)
+            for s, dist in [(1, 0.02), (2, -0.01), (3, -0.03), (4, 0.05)]]
+    s = summarize(rows)[("I", True)]
+    assert (s["runs"], s["collisions"], s["rate"], s["worst_seed"]) == (4, 2, 0.5, 3)
+    assert s["worst_distance_m"] == -0.03 and s["hit_links"] == ["forearm_link_0"]
