@@ -2,7 +2,7 @@
 
     python benchmarks/profile_step.py --mode I --n 1 --steps 5000 [--top 25]
 
-Same scene as ``test_step.py`` (``conftest.make_scene``: fixed seed, q₀, hold target). Prints the
+Same scene as ``test_step.py`` (``bench_scene.make_scene``: fixed seed, q₀, hold target). Prints the
 functions sorted by their own time (tottime); cProfile's overhead inflates small calls, so use it
 for the shape of the cost, and the benchmark figures for the numbers.
 """
@@ -19,7 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from cobot_avoidance import Controller, Robot, Target  # noqa: E402
 from cobot_avoidance.scenarios import load_scenario  # noqa: E402
-from conftest import make_scene  # noqa: E402
+from bench_scene import make_scene  # noqa: E402
 
 
 def main(argv=None) -> int:

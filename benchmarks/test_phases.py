@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from cobot_avoidance import closest_pair, damped_pinv, point_jacobian
-from conftest import MODES, N_OBSTACLES
+from bench_scene import MODES, N_OBSTACLES
 
 
 @pytest.fixture(scope="module")

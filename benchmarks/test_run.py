@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from cobot_avoidance.simulate import simulate
-from conftest import MODES
+from bench_scene import MODES
 
 _ACCEPTS_ROBOT = "robot" in inspect.signature(simulate).parameters
 
