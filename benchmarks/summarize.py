@@ -70,18 +70,24 @@ def format_tables(rows: list[dict]) -> str:
                    "(the suite itself adds ~1: about 1 on a quiet 2-core machine, above ~1.5 other work competes and the figures are noisy)")
 
     header = f"{'case':<34} {'median µs':>10} {'p95 µs':>9} {'p99 µs':>9} {'x ref':>7}  {'target':<40} result"
-    steps = [r for r in rows if r.get("kind") in ("step", "reference")]
+    steps = [r for r in rows if r.get("kind") in ("step", "step-alt", "reference")]
     if steps:
-        out += ["", "controller step (one Controller.step call, fixed seeded scene)", header, "-" * len(header)]
+        out += ["", "controller step (one Controller.step call, fixed seeded scene; targets apply to the default "
+                "controller, step[numpy] is the plain backend when there is one)", header, "-" * len(header)]
         for r in steps:
             target, verdict = _verdict(r)
             out.append(f"{r['case']:<34} {_f(r['median_us']):>10} {_f(r.get('p95_us')):>9} {_f(r.get('p99_us')):>9} "
                        f"{_f(r.get('ratio_to_reference'), '{:.1f}'):>7}  {target:<40} {verdict}")
 
     phases = {r["case"]: r for r in rows if r.get("kind") == "phase"}
-    step_rows = [r for r in rows if r.get("kind") == "step"]
+    # The phases time the public numpy building blocks: set them against the numpy step when both
+    # backends were timed, else against the default step.
+    step_rows = ([r for r in rows if r.get("kind") == "step-alt" and r.get("backend") == "numpy"]
+                 or [r for r in rows if r.get("kind") == "step"])
     if phases and step_rows:
-        out += ["", "per-phase breakdown (medians in µs of the public building blocks; rest = step - sum)"]
+        backend = step_rows[0].get("backend", "default")
+        out += ["", f"per-phase breakdown (medians in µs of the public building blocks; step = backend {backend}; "
+                "rest = step - sum)"]
         h = (f"{'mode':<4} {'N':>6} {'step':>9} {'kinem.':>8} {'dist+pair':>10} {'inversion':>10} "
              f"{'point J':>8} {'rest':>9}")
         out += [h, "-" * len(h)]
