@@ -112,12 +112,14 @@ def format_tables(rows: list[dict]) -> str:
 
     runs = [r for r in rows if r.get("kind") == "run"]
     if runs:
-        h = f"{'case':<34} {'wall ms':>9} {'RTF':>7} {'µs/step':>8} {'step p99 µs':>11}  {'target':<14} result"
+        h = (f"{'case':<34} {'wall ms':>9} {'RTF':>7} {'µs/step':>8} {'step p99 µs':>11} {'in step':>7}  "
+             f"{'target':<14} result")
         out += ["", "whole fixed-pose run (simulate(..., mesh_distance=False), 2000 steps)", h, "-" * len(h)]
         for r in runs:
             target, verdict = _verdict(r)
             out.append(f"{r['case']:<34} {r['wall_median_ms']:>9.2f} {r['real_time_factor']:>7.1f} "
-                       f"{r['wall_per_step_us']:>8.2f} {_f(r.get('cycle_p99_us')):>11}  {target:<14} {verdict}")
+                       f"{r['wall_per_step_us']:>8.2f} {_f(r.get('cycle_p99_us')):>11} "
+                       f"{_f(r.get('step_share') and 100 * r['step_share'], '{:.0f}%'):>7}  {target:<14} {verdict}")
 
     peers = [r for r in rows if r.get("kind") == "peer"]
     if peers:
