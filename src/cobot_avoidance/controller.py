@@ -8,7 +8,6 @@ relative-speed radius ramp and reported back in the result).
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -37,7 +36,6 @@ class Mode(enum.Enum):
             raise InputError("mode", f"unknown mode {value!r}", suggest(str(value), [m.value for m in cls])) from None
 
 
-@dataclass(frozen=True)
 class Target:
     """Desired end-effector motion at one instant, world frame.
 
@@ -46,21 +44,39 @@ class Target:
         rotation: R_e = [n_e s_e a_e], a 3×3 rotation matrix.
         linear_velocity: ẋ_ep, in [m/s].
         angular_velocity: ω_e, in [rad/s].
+
+    The arrays are stored as C-contiguous float64 (what the compiled step reads without copying).
     """
 
-    position: np.ndarray
-    rotation: np.ndarray
-    linear_velocity: np.ndarray
-    angular_velocity: np.ndarray
+    __slots__ = ("position", "rotation", "linear_velocity", "angular_velocity")
+
+    def __init__(self, position, rotation, linear_velocity=None, angular_velocity=None):
+        self.position = np.ascontiguousarray(position, dtype=float)
+        self.rotation = np.ascontiguousarray(rotation, dtype=float)
+        self.linear_velocity = _ZERO3 if linear_velocity is None else np.ascontiguousarray(linear_velocity, dtype=float)
+        self.angular_velocity = _ZERO3 if angular_velocity is None else np.ascontiguousarray(angular_velocity, dtype=float)
 
     @classmethod
     def hold(cls, position: np.ndarray, rotation: np.ndarray) -> "Target":
-        return cls(np.asarray(position, float), np.asarray(rotation, float), np.zeros(3), np.zeros(3))
+        """Hold a pose: zero feed-forward twist."""
+        return cls(position, rotation)
+
+    def __repr__(self) -> str:
+        return (f"Target(position={self.position.tolist()}, linear_velocity={self.linear_velocity.tolist()}, "
+                f"angular_velocity={self.angular_velocity.tolist()})")
 
 
-@dataclass(frozen=True)
+_ZERO3 = np.zeros(3)
+_ZERO3.setflags(write=False)
+
+# Layout of the result vector shared by both backends (and by _kernel.c).
+OUT_QD, OUT_QD_RAW, OUT_SATURATED, OUT_SEGMENT, OUT_OBSTACLE, OUT_DISTANCE = 0, 6, 12, 13, 14, 15
+OUT_X, OUT_POINT, OUT_DIRECTION, OUT_CLEARANCE, OUT_RADIUS, OUT_ACTIVATION = 16, 17, 20, 23, 24, 25
+OUT_ERROR, OUT_SIGMA_MIN, OUT_DAMPED, OUT_EE_POS, OUT_EE_ROT, OUT_NONFINITE, OUT_SIZE = 26, 32, 33, 34, 37, 46, 48
+
+
 class StepResult:
-    """Output of one control cycle.
+    """Output of one control cycle (a thin view over one float64 vector; fields are read lazily).
 
     Attributes:
         qd: Joint-velocity command q̇ to apply over the next period, in [rad/s].
@@ -77,23 +93,78 @@ class StepResult:
         ee_rotation: End-effector orientation at the input q.
     """
 
-    qd: np.ndarray
-    qd_unsaturated: np.ndarray
-    saturated: bool
-    pair: ClosestPair | None
-    safety_radius: float
-    activation: float
-    clearance: float
-    error: np.ndarray
-    sigma_min: float
-    damped: bool
-    ee_position: np.ndarray
-    ee_rotation: np.ndarray
+    __slots__ = ("out",)
+
+    def __init__(self, out: np.ndarray):
+        self.out = out
+
+    @property
+    def qd(self) -> np.ndarray:
+        return self.out[OUT_QD:OUT_QD + 6]
+
+    @property
+    def qd_unsaturated(self) -> np.ndarray:
+        return self.out[OUT_QD_RAW:OUT_QD_RAW + 6]
+
+    @property
+    def saturated(self) -> bool:
+        return bool(self.out[OUT_SATURATED])
+
+    @property
+    def pair(self) -> ClosestPair | None:
+        o = self.out
+        if o[OUT_SEGMENT] < 0:
+            return None
+        return ClosestPair(int(o[OUT_SEGMENT]), int(o[OUT_OBSTACLE]), float(o[OUT_DISTANCE]), float(o[OUT_X]),
+                           o[OUT_POINT:OUT_POINT + 3].copy(), o[OUT_DIRECTION:OUT_DIRECTION + 3].copy(),
+                           float(o[OUT_CLEARANCE]))
+
+    @property
+    def safety_radius(self) -> float:
+        return float(self.out[OUT_RADIUS])
+
+    @property
+    def activation(self) -> float:
+        return float(self.out[OUT_ACTIVATION])
+
+    @property
+    def clearance(self) -> float:
+        return float(self.out[OUT_CLEARANCE])
+
+    @property
+    def error(self) -> np.ndarray:
+        return self.out[OUT_ERROR:OUT_ERROR + 6]
+
+    @property
+    def sigma_min(self) -> float:
+        return float(self.out[OUT_SIGMA_MIN])
+
+    @property
+    def damped(self) -> bool:
+        return bool(self.out[OUT_DAMPED])
+
+    @property
+    def ee_position(self) -> np.ndarray:
+        return self.out[OUT_EE_POS:OUT_EE_POS + 3]
+
+    @property
+    def ee_rotation(self) -> np.ndarray:
+        return self.out[OUT_EE_ROT:OUT_EE_ROT + 9].reshape(3, 3)
+
+    @property
+    def nonfinite_command(self) -> bool:
+        """The law produced a non-finite command (non-finite q or target); it was replaced by zero."""
+        return bool(int(self.out[OUT_NONFINITE]) & 2)
+
+    @property
+    def nonfinite_obstacles(self) -> bool:
+        """Some obstacle position, velocity or radius was NaN or infinite."""
+        return bool(int(self.out[OUT_NONFINITE]) & 1)
 
     @property
     def active_segment(self) -> int:
         """Index (0–7) of the segment receiving the repulsion, −1 when none does."""
-        return self.pair.segment if (self.pair is not None and self.activation > 0.0) else -1
+        return int(self.out[OUT_SEGMENT]) if self.out[OUT_ACTIVATION] > 0.0 else -1
 
     @property
     def status(self) -> str:
@@ -105,6 +176,9 @@ class StepResult:
         if self.damped:
             return "singular-damped"
         return "ok"
+
+    def __repr__(self) -> str:
+        return f"StepResult(status={self.status!r}, qd={self.qd.round(6).tolist()})"
 
 
 def orientation_error(R: np.ndarray, R_d: np.ndarray) -> np.ndarray:
@@ -125,9 +199,12 @@ def saturate(qd: np.ndarray, qd_max: float, how: str) -> tuple[np.ndarray, bool]
     peak = float(np.max(np.abs(qd)))
     if peak <= qd_max:
         return qd, False
-    if how == "scale":
-        return qd * (qd_max / peak), True
+    if how == "scale":  # the clip only removes the rounding of the division
+        return np.clip(qd * (qd_max / peak), -qd_max, qd_max), True
     return np.clip(qd, -qd_max, qd_max), True
+
+
+BACKENDS = ("auto", "kernel", "numpy")
 
 
 class Controller:
@@ -138,6 +215,9 @@ class Controller:
         params: Controller parameters.
         mode: Admitted end-effector perturbation (:class:`Mode` or ``"I"``/``"II"``/``"III"``).
         avoidance: ``False`` runs the same law without the perturbation term.
+        backend: ``"kernel"``: the compiled step (``_kernel.c``, the same law in one call);
+            ``"numpy"``: the plain numpy/Pinocchio step, the reference the kernel is tested against;
+            ``"auto"`` (default): the kernel when it is built and supports the parameters, else numpy.
 
     Typical loop::
 
@@ -148,14 +228,34 @@ class Controller:
     """
 
     def __init__(self, robot: "Robot | str" = "ur5", params: Params | None = None,
-                 mode: "Mode | str" = Mode.I, avoidance: bool = True):
+                 mode: "Mode | str" = Mode.I, avoidance: bool = True, backend: str = "auto"):
         self.robot = Robot.load(robot)
         self.params = params if params is not None else Params()
         self.mode = Mode.parse(mode)
         self.avoidance = bool(avoidance)
+        if backend not in BACKENDS:
+            raise InputError("backend", f"unknown backend {backend!r}", suggest(str(backend), BACKENDS))
         self._seg_a, self._seg_b = self.robot.segment_endpoints
         self._seg_joint = self.robot.segment_joints
         self._movable = self._seg_joint > 0
+        p = self.params
+        if getattr(p, "link_radius", "axis") == "capsule":
+            from .link_radii import link_radii
+
+            self._link_r = np.ascontiguousarray(link_radii(self.robot), dtype=float)
+        else:
+            self._link_r = np.zeros(len(self.robot.segments))
+        self._link_r_or_none = self._link_r if self._link_r.any() else None
+        self._prm = np.array([p.r_inf, p.r_sup, p.v_inf, p.v_sup, p.r_min, p.v_rep, p.k_e, p.eps, p.lambda_max,
+                              p.qd_max])
+        self._flags = ({Mode.I: 1, Mode.II: 2, Mode.III: 3}[self.mode], int(self.avoidance),
+                       int(p.radius_speed == "relative"), int(p.saturation == "scale"))
+        kernel, why = _kernel_for(self.robot, p)
+        if backend == "kernel" and kernel is None:
+            raise InputError("backend", f"the compiled kernel cannot run this controller: {why}", "backend='numpy' or 'auto'")
+        self.backend = "kernel" if (kernel is not None and backend != "numpy") else "numpy"
+        self._kernel = kernel
+        self._chain = _chain_array(self.robot) if self.backend == "kernel" else None
         self.last_qd = np.zeros(self.robot.nv)
 
     def reset(self) -> None:
@@ -173,6 +273,21 @@ class Controller:
         Returns:
             The saturated command and what the controller saw (:class:`StepResult`).
         """
+        out = np.empty(OUT_SIZE)
+        if self.backend == "kernel":
+            args = (q, target.position, target.rotation, target.linear_velocity, target.angular_velocity,
+                    obstacles.positions, obstacles.velocities, obstacles.radii, self.last_qd)
+            try:
+                self._kernel.step(self._chain, self._prm, self._link_r, *args, out, *self._flags)
+            except TypeError:  # not float64 / not contiguous / wrong size: convert once, then validate
+                self._kernel.step(self._chain, self._prm, self._link_r, *_as_kernel_args(args), out, *self._flags)
+        else:
+            self._step_numpy(q, target, obstacles, out)
+        self.last_qd = out[OUT_QD:OUT_QD + 6]
+        return StepResult(out)
+
+    def _step_numpy(self, q: np.ndarray, target: Target, obstacles: Obstacles, out: np.ndarray) -> None:
+        """The plain implementation of the law with numpy and Pinocchio (the reference)."""
         p = self.params
         kin = self.robot.kinematics(q)
         # CLIK term, eqs. (11) and (12).
@@ -181,14 +296,29 @@ class Controller:
         J = kin.ee_jacobian
         inv = damped_pinv(J, p.eps, p.lambda_max)
         qd = inv.matrix @ xdot
-        damped = inv.damping > 0.0
 
-        pair = closest_pair(kin.points, self._seg_a, self._seg_b, self._movable, obstacles)
+        nonfinite = 0
+        if len(obstacles) and not (np.isfinite(obstacles.positions).all() and np.isfinite(obstacles.velocities).all()
+                                   and np.isfinite(obstacles.radii).all()):
+            nonfinite |= 1
+        pair = closest_pair(kin.points, self._seg_a, self._seg_b, self._movable, obstacles, self._link_r_or_none)
         r = 0.0
         a_v = 0.0
-        clearance = np.inf
+        out[OUT_SEGMENT] = -1
+        out[OUT_OBSTACLE] = -1
+        out[OUT_DISTANCE] = np.inf
+        out[OUT_X] = 0.0
+        out[OUT_POINT:OUT_POINT + 3] = 0.0
+        out[OUT_DIRECTION:OUT_DIRECTION + 3] = 0.0
+        out[OUT_CLEARANCE] = np.inf
         if pair is not None:
-            clearance = pair.clearance
+            out[OUT_SEGMENT] = pair.segment
+            out[OUT_OBSTACLE] = pair.obstacle
+            out[OUT_DISTANCE] = pair.distance
+            out[OUT_X] = pair.x
+            out[OUT_POINT:OUT_POINT + 3] = pair.point
+            out[OUT_DIRECTION:OUT_DIRECTION + 3] = pair.direction
+            out[OUT_CLEARANCE] = pair.clearance
             J0p = point_jacobian(kin, int(self._seg_joint[pair.segment]), pair.point)
             speed_vec = obstacles.velocities[pair.obstacle]
             if p.radius_speed == "relative":
@@ -199,10 +329,22 @@ class Controller:
             if a_v > 0.0:
                 qd = qd + self._perturbation(J, J0p, a_v * p.v_rep * pair.direction)
 
+        out[OUT_QD_RAW:OUT_QD_RAW + 6] = qd
+        if not np.isfinite(qd).all():  # never send a non-finite command
+            qd = np.zeros_like(qd)
+            nonfinite |= 2
         qd_sat, saturated = saturate(qd, p.qd_max, p.saturation)
-        self.last_qd = qd_sat
-        return StepResult(qd_sat, qd, saturated, pair, r, a_v, clearance, e, inv.sigma_min, damped,
-                          kin.ee_position, kin.ee_rotation)
+        out[OUT_QD:OUT_QD + 6] = qd_sat
+        out[OUT_SATURATED] = saturated
+        out[OUT_RADIUS] = r
+        out[OUT_ACTIVATION] = a_v
+        out[OUT_ERROR:OUT_ERROR + 6] = e
+        out[OUT_SIGMA_MIN] = inv.sigma_min
+        out[OUT_DAMPED] = inv.damping > 0.0
+        out[OUT_EE_POS:OUT_EE_POS + 3] = kin.ee_position
+        out[OUT_EE_ROT:OUT_EE_ROT + 9] = kin.ee_rotation.ravel()
+        out[OUT_NONFINITE] = nonfinite
+        out[OUT_SIZE - 1] = 0.0  # spare
 
     def _perturbation(self, J: np.ndarray, J0p: np.ndarray, xdot0: np.ndarray) -> np.ndarray:
         """Perturbation term of mode I (eq. 11), II (eqs. 14–15) or III (eqs. 16–17).
@@ -218,3 +360,76 @@ class Controller:
         else:
             A, rhs = np.vstack([J0p, J[3:6]]), np.concatenate([xdot0, np.zeros(3)])
         return damped_pinv(A, p.eps, p.lambda_max).matrix @ rhs
+
+
+def _as_kernel_args(args):
+    """Convert step inputs to C-contiguous float64 and check their shapes (the kernel's slow path)."""
+    names = ("q", "target.position", "target.rotation", "target.linear_velocity", "target.angular_velocity",
+             "obstacles.positions", "obstacles.velocities", "obstacles.radii", "last_qd")
+    shapes = ((6,), (3,), (3, 3), (3,), (3,), None, None, None, (6,))
+    converted = []
+    for name, shape, value in zip(names, shapes, args):
+        try:
+            arr = np.ascontiguousarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(name, "must be an array of numbers", "float64 array-like") from None
+        if shape is not None and arr.shape != shape:
+            raise InputError(name, f"has shape {arr.shape}", f"shape {shape}")
+        converted.append(arr)
+    pos, vel, rad = converted[5:8]
+    m = rad.reshape(-1).shape[0]
+    if pos.shape != (m, 3) or vel.shape != (m, 3):
+        raise InputError("obstacles", f"positions {pos.shape}, velocities {vel.shape}, radii {rad.shape} disagree",
+                         "positions and velocities (M, 3), radii (M,)")
+    converted[7] = rad.reshape(-1)
+    return converted
+
+
+def _kernel_for(robot: Robot, params: Params):
+    """The compiled kernel module if it can run this robot and these parameters, else (None, why)."""
+    try:
+        from . import _kernel  # type: ignore[attr-defined]
+    except ImportError:
+        return None, "the extension is not built (no C compiler at install time)"
+    if getattr(params, "law", "paper") != "paper":
+        return None, f"law {params.law!r} is only in the numpy backend"
+    try:
+        _chain_array(robot)
+    except ValueError as exc:
+        return None, str(exc)
+    return _kernel, ""
+
+
+def _chain_array(robot: Robot) -> np.ndarray:
+    """The kinematic constants the kernel needs, read from the Pinocchio model (see _kernel.c)."""
+    cached = getattr(robot, "_kernel_chain", None)
+    if cached is not None:
+        return cached
+    model = robot.model
+    if model.njoints != 7 or list(model.parents) != [0, 0, 1, 2, 3, 4, 5]:
+        raise ValueError("the kernel handles a serial chain of six joints")
+    chain = np.zeros(162)
+    axes = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
+    for j in range(1, 7):
+        joint = model.joints[j]
+        name = joint.shortname()
+        if name in axes:
+            axis = np.array(axes[name])
+        elif name == "JointModelRevoluteUnaligned":
+            axis = np.asarray(joint.extract().axis, dtype=float)
+        else:
+            raise ValueError(f"joint {j} is a {name}, the kernel handles revolute joints")
+        M = model.jointPlacements[j]
+        chain[15 * (j - 1):15 * (j - 1) + 9] = np.asarray(M.rotation).ravel()
+        chain[15 * (j - 1) + 9:15 * (j - 1) + 12] = M.translation
+        chain[15 * (j - 1) + 12:15 * j] = axis
+    ee = model.frames[robot.ee_frame_id].placement
+    chain[90:99] = np.asarray(ee.rotation).ravel()
+    chain[99:102] = ee.translation
+    for k, (j, off) in enumerate(robot.point_specs):
+        chain[102 + 4 * k] = j
+        chain[103 + 4 * k:106 + 4 * k] = off
+    for s, seg in enumerate(robot.segments):
+        chain[138 + 3 * s:141 + 3 * s] = (seg.proximal, seg.distal, seg.joint)
+    robot._kernel_chain = chain
+    return chain

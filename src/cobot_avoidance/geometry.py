@@ -124,7 +124,7 @@ def fallback_direction(segment_axis: np.ndarray) -> np.ndarray:
 
 
 def closest_pair(points: np.ndarray, segments_a: np.ndarray, segments_b: np.ndarray,
-                 movable: np.ndarray, obstacles: Obstacles) -> ClosestPair | None:
+                 movable: np.ndarray, obstacles: Obstacles, link_radii: np.ndarray | None = None) -> ClosestPair | None:
     """Find the obstacle–link pair of minimum d_o over the movable segments.
 
     Args:
@@ -132,6 +132,8 @@ def closest_pair(points: np.ndarray, segments_a: np.ndarray, segments_b: np.ndar
         segments_a, segments_b: (S,) indices into ``points`` of each segment's extremities.
         movable: (S,) bool, which segments can be pushed (the base O–A cannot).
         obstacles: The obstacle set.
+        link_radii: (S,) radius of each link's capsule, in [m], subtracted from d_o so that it is
+            measured from the capsule's surface (``None``: from the axis, as in the paper).
 
     Returns ``None`` when there is no obstacle.
     """
@@ -140,6 +142,8 @@ def closest_pair(points: np.ndarray, segments_a: np.ndarray, segments_b: np.ndar
     a = points[segments_a]
     b = points[segments_b]
     d, x = segment_sphere_distances(a, b, obstacles.positions, obstacles.radii)
+    if link_radii is not None:
+        d = d - link_radii[:, None]
     clearance = float(d.min())
     dm = np.where(movable[:, None], d, np.inf)
     s, m = np.unravel_index(int(np.argmin(dm)), dm.shape)

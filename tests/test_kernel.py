@@ -1,0 +1,87 @@
+"""The compiled step equals the plain numpy/Pinocchio step on random states (issue 4)."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from cobot_avoidance import Controller, Obstacles, Params, Target
+from cobot_avoidance.controller import OUT_QD, OUT_SEGMENT, OUT_SIGMA_MIN, OUT_SIZE, OUT_X
+
+pytest.importorskip("cobot_avoidance._kernel", reason="the compiled kernel is not built")
+
+# Fields compared to 1e-9; two are special:
+# * the segment index may legitimately differ at a shared control point (x = 1 on one segment,
+#   x = 0 on the next: same P_r, same J_0p, same command);
+# * σ_min: the kernel takes it from the eigenvalues of J Jᵀ, whose absolute accuracy is
+#   √(machine ε)·σ_max ≈ 1e-8, against the SVD's 1e-16. Below ε = 0.05 it enters λ² only as
+#   (σ_min/ε)², so the command is unaffected (it is compared to 1e-9 like the rest).
+FIELDS = [i for i in range(OUT_SIZE) if i not in (OUT_SEGMENT, OUT_SIGMA_MIN)]
+
+
+@st.composite
+def states(draw):
+    q = np.array(draw(st.lists(st.floats(-2 * np.pi, 2 * np.pi), min_size=6, max_size=6)))
+    n = draw(st.integers(0, 40))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    centre = np.array([0.3, 0.0, 0.4])
+    pos = centre + rng.uniform(-0.7, 0.7, (n, 3))
+    vel = rng.normal(0.0, 0.3, (n, 3)) * (rng.random((n, 1)) < 0.5)
+    rad = rng.uniform(0.0, 0.1, n)
+    dp = rng.normal(0.0, 0.05, 3)
+    dv = rng.normal(0.0, 0.2, 3) * draw(st.booleans())
+    w = rng.normal(0.0, 0.3, 3) * draw(st.booleans())
+    last = rng.uniform(-3, 3, 6)
+    return q, Obstacles(pos, vel, rad), dp, dv, w, last
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(states(), st.sampled_from(["I", "II", "III"]), st.sampled_from(["clip", "scale"]),
+       st.sampled_from(["obstacle", "relative"]), st.booleans(), st.sampled_from(["axis", "capsule"]))
+def test_kernel_matches_numpy_step(ur5, state, mode, saturation, radius_speed, avoidance, link_radius):
+    q, obstacles, dp, dv, w, last = state
+    params = Params(saturation=saturation, radius_speed=radius_speed, link_radius=link_radius)
+    fast = Controller(ur5, params, mode, avoidance, backend="kernel")
+    plain = Controller(ur5, params, mode, avoidance, backend="numpy")
+    pose = ur5.ee_pose(q)
+    target = Target(pose.translation + dp, pose.rotation, dv, w)
+    fast.last_qd = last.copy()
+    plain.last_qd = last.copy()
+    a = fast.step(q, target, obstacles).out
+    b = plain.step(q, target, obstacles).out
+    finite = np.isfinite(b)
+    assert np.array_equal(finite, np.isfinite(a))  # inf where there is no obstacle, in both
+    scale = np.where(finite, np.maximum(1.0, np.abs(np.where(finite, b, 0.0))), 1.0)
+    tie = a[OUT_SEGMENT] != b[OUT_SEGMENT]
+    f = [i for i in FIELDS if finite[i] and not (tie and i == OUT_X)]
+    np.testing.assert_allclose(a[f] / scale[f], b[f] / scale[f], rtol=0, atol=1e-9)
+    assert abs(a[OUT_SIGMA_MIN] - b[OUT_SIGMA_MIN]) < 1e-7
+    assert np.all(np.abs(a[OUT_QD:OUT_QD + 6]) <= np.pi)
+    if tie:  # only at a shared extremity: the distal end of one segment, the proximal of the next
+        lo, hi = (a, b) if a[OUT_SEGMENT] < b[OUT_SEGMENT] else (b, a)
+        assert hi[OUT_SEGMENT] - lo[OUT_SEGMENT] == 1
+        assert lo[OUT_X] == 1.0 and hi[OUT_X] == 0.0
+
+
+def test_kernel_is_the_default_backend(ur5):
+    assert Controller(ur5).backend == "kernel"
+    assert Controller(ur5, backend="numpy").backend == "numpy"
+
+
+def test_kernel_converts_lists_and_float32_inputs(ur5, q0):
+    ctrl = Controller(ur5)
+    pose = ur5.ee_pose(q0)
+    target = Target.hold(pose.translation, pose.rotation)
+    obstacles = Obstacles(np.array([[0.49, -0.1, 0.43]], dtype=np.float32), np.zeros((1, 3), np.float32),
+                          np.array([0.05], np.float32))
+    res = ctrl.step(list(q0), target, obstacles)
+    ref = Controller(ur5, backend="numpy").step(q0, target, Obstacles.from_arrays([[0.49, -0.1, 0.43]], radii=0.05))
+    np.testing.assert_allclose(res.qd, ref.qd, atol=1e-6)
+
+
+def test_kernel_rejects_wrong_shapes_with_a_named_field(ur5, q0):
+    ctrl = Controller(ur5)
+    pose = ur5.ee_pose(q0)
+    with pytest.raises(ValueError, match="^q: "):
+        ctrl.step(q0[:5], Target.hold(pose.translation, pose.rotation), Obstacles.empty())
