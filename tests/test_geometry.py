@@ -63,7 +63,9 @@ def test_coal_capsule_sphere_distance_matches_closed_form(a, b, p, radius):
     assert ours[0, 0] == pytest.approx(expected - radius, abs=1e-9)
     assert coal_d == pytest.approx(expected - radius, abs=1e-6)
     if expected > 1e-3:  # the closest point is unique away from the axis
-        np.testing.assert_allclose(coal_pr, a + x[0, 0] * (b - a), atol=1e-6)
+        # Coal's witness point carries its solver tolerance (seen: 2e-6 m at a segment end while
+        # its distance is exact to 1e-9), hence the looser bound on the point than on the distance.
+        np.testing.assert_allclose(coal_pr, a + x[0, 0] * (b - a), atol=1e-5)
 
 
 def test_closest_pair_picks_minimum_over_movable_segments_and_reports_base_clearance():

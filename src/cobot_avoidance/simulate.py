@@ -11,7 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .collision import MeshDistance
-from .controller import Controller, Mode
+from .controller import (OUT_ACTIVATION, OUT_CLEARANCE, OUT_DISTANCE, OUT_EE_POS, OUT_EE_ROT, OUT_QD, OUT_RADIUS,
+                         OUT_SATURATED, OUT_SEGMENT, OUT_SIZE, Controller, Mode, Target)
+from .geometry import Obstacles
 from .params import Params
 from .robot import Robot
 from .scenarios import Scenario
@@ -109,38 +111,43 @@ def simulate(scenario: Scenario, mode: "Mode | str" = Mode.I, avoidance: bool = 
     radii = np.array([o.radius for o in scenario.obstacles]) if m else np.zeros(0)
     mesh = MeshDistance(robot, radii) if (mesh_distance and m) else None
 
-    rec = {
-        "q": np.empty((n, 6)), "qd": np.empty((n, 6)), "ee_pos": np.empty((n, 3)),
-        "ee_rot": np.empty((n, 3, 3)), "ee_pos_desired": np.empty((n, 3)),
-        "obstacle_pos": np.empty((n, m, 3)), "safety_radius": np.zeros(n), "activation": np.zeros(n),
-        "closest_distance": np.full(n, np.inf), "active_link": np.full(n, -1, dtype=np.int64),
-        "clearance": np.full(n, np.inf), "mesh_distance": np.full(n, np.inf),
-        "saturated": np.zeros(n, dtype=bool), "cycle_time": np.empty(n),
-    }
+    times = np.arange(n) * dt
+    p_des, v_des = task.sample(times)
+    if m:
+        p0 = np.array([o.position for o in scenario.obstacles])
+        vel = np.array([o.velocity for o in scenario.obstacles])
+        obs_pos = p0[None, :, :] + times[:, None, None] * vel[None, :, :]
+    else:
+        vel, obs_pos = np.zeros((0, 3)), np.zeros((n, 0, 3))
+    out = np.empty((n, OUT_SIZE))
+    qs = np.empty((n, 6))
+    cycle = np.empty(n)
+    mesh_d = np.full(n, np.inf)
+    target = Target(p_des[0], task.rotation, v_des[0])
     clock = time.perf_counter
+    step = ctrl.step
     for k in range(n):
-        t = k * dt
-        target = task.target(t)
-        obstacles = scenario.obstacles_at(t)
+        target.position = p_des[k]
+        target.linear_velocity = v_des[k]
+        obstacles = Obstacles(obs_pos[k], vel, radii)
         t0 = clock()
-        res = ctrl.step(q, target, obstacles)
-        rec["cycle_time"][k] = clock() - t0
-        rec["q"][k] = q
-        rec["qd"][k] = res.qd
-        rec["ee_pos"][k] = res.ee_position
-        rec["ee_rot"][k] = res.ee_rotation
-        rec["ee_pos_desired"][k] = target.position
-        rec["obstacle_pos"][k] = obstacles.positions
-        rec["safety_radius"][k] = res.safety_radius
-        rec["activation"][k] = res.activation
-        rec["active_link"][k] = res.active_segment
-        rec["saturated"][k] = res.saturated
-        if res.pair is not None:
-            rec["closest_distance"][k] = res.pair.distance
-            rec["clearance"][k] = res.clearance
+        res = step(q, target, obstacles)
+        cycle[k] = clock() - t0
+        qs[k] = q
+        out[k] = res.out
         if mesh is not None:
-            rec["mesh_distance"][k] = mesh.distance(q, obstacles.positions, mesh_exact_below)
-        q = q + res.qd * dt  # eq. (5)
+            mesh_d[k] = mesh.distance(q, obs_pos[k], mesh_exact_below)
+        q = q + out[k, OUT_QD:OUT_QD + 6] * dt  # eq. (5)
+    activation = out[:, OUT_ACTIVATION].copy()
+    rec = {
+        "q": qs, "qd": out[:, OUT_QD:OUT_QD + 6].copy(), "ee_pos": out[:, OUT_EE_POS:OUT_EE_POS + 3].copy(),
+        "ee_rot": out[:, OUT_EE_ROT:OUT_EE_ROT + 9].reshape(n, 3, 3).copy(), "ee_pos_desired": p_des,
+        "obstacle_pos": obs_pos, "safety_radius": out[:, OUT_RADIUS].copy(), "activation": activation,
+        "closest_distance": out[:, OUT_DISTANCE].copy(),
+        "active_link": np.where(activation > 0.0, out[:, OUT_SEGMENT], -1).astype(np.int64),
+        "clearance": out[:, OUT_CLEARANCE].copy(), "mesh_distance": mesh_d,
+        "saturated": out[:, OUT_SATURATED] > 0.0, "cycle_time": cycle,
+    }
     final = robot.ee_pose(q)
     return Trajectory(
         scenario=scenario.name, mode=ctrl.mode.value, avoidance=avoidance, dt=dt,

@@ -50,6 +50,22 @@ class Task:
         return Target(self.start_position + s * self.displacement, self.rotation,
                       self.displacement * (ds / self.duration), np.zeros(3))
 
+    def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Desired positions (n, 3), in [m], and linear velocities (n, 3), in [m/s], at ``times``.
+
+        The vectorised form of :meth:`target` (same time law), for simulations.
+        """
+        times = np.asarray(times, dtype=float)
+        n = times.shape[0]
+        if self.kind == "hold" or self.duration <= 0.0:
+            return np.tile(self.start_position, (n, 1)), np.zeros((n, 3))
+        tau = np.clip(times / self.duration, 0.0, 1.0)
+        t2 = tau * tau
+        s = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
+        ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2)
+        return (self.start_position + s[:, None] * self.displacement,
+                (ds / self.duration)[:, None] * self.displacement)
+
     @property
     def end_position(self) -> np.ndarray:
         return self.start_position + (self.displacement if self.kind == "linear" else 0.0)
