@@ -36,6 +36,12 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--saturation", default=None, help="clip (per joint, the paper) or scale (keep direction)")
     run.add_argument("--json", type=Path, help="write the metrics as one JSON object")
     run.add_argument("--trajectory", type=Path, help="write the recorded arrays to an .npz file")
+    run.add_argument("--view", action="store_true", help="stream the run to a meshcat viewer on 127.0.0.1 (prints its URL)")
+    run.add_argument("--speed", type=float, default=1.0, help="replay speed of --view, times real time (default 1)")
+    run.add_argument("--zmq-url", default=None, metavar="URL",
+                     help="stream to a running meshcat server at this ZMQ address instead of starting one")
+    run.add_argument("--html", type=Path, metavar="PATH", help="write a self-contained meshcat animation of the run")
+    run.add_argument("--plot", type=Path, metavar="PATH.png", help="write joints, speeds, distances and 3D path as a figure")
     table = sub.add_parser("table", help="run both scenarios in the three modes; print Tables 3 and 4 beside the paper's")
     table.add_argument("--json", type=Path, help="write all metrics as a JSON list")
     return parser
@@ -76,7 +82,33 @@ def _cmd_run(args) -> int:
         args.json.write_text(json.dumps({k: _json_value(v) for k, v in metrics.as_dict().items()}, indent=2) + "\n")
     if args.trajectory:
         traj.save_npz(args.trajectory)
+    _show(args, traj)
     return EXIT_OK
+
+
+def _show(args, traj) -> None:
+    """The optional outputs of `run` that look at the trajectory: --html, --plot, --view/--zmq-url."""
+    if not (args.html or args.plot or args.view or args.zmq_url):
+        return
+    if not (args.speed > 0 and math.isfinite(args.speed)):
+        raise InputError("--speed", f"must be > 0, got {args.speed:g}", "a replay factor such as 0.5, 1 or 4")
+    from .scenarios import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    if args.html:
+        from .viewer import record_html
+
+        record_html(traj, args.html, robot=scenario.robot)
+        print(f"wrote {args.html} ({args.html.stat().st_size / 1e6:.1f} MB)")
+    if args.plot:
+        from .plots import plot_run, save_figure
+
+        save_figure(plot_run(traj, params=scenario.params), args.plot)
+        print(f"wrote {args.plot}")
+    if args.view or args.zmq_url:
+        from .viewer import view_run
+
+        view_run(traj, scenario.robot, speed=args.speed, zmq_url=args.zmq_url, interactive=sys.stdin.isatty())
 
 
 def _cmd_table(args) -> int:

@@ -1,0 +1,208 @@
+"""Matplotlib figures of runs: joints like Figs. 8–10, clearance and safety radius, 3D path, modes.
+
+Every function draws into the axes it is given, or builds a new :class:`~matplotlib.figure.Figure`
+(no pyplot state, so it is safe from scripts, tests and threads; PNG output goes through Agg).
+Units are on every axis: time in [s], angles in [rad], speeds in [rad/s], lengths in [m].
+
+    >>> fig = plot_run(traj, params=scenario.params)
+    >>> save_figure(fig, "run.png")
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+try:
+    from matplotlib.figure import Figure
+except ImportError as _exc:  # pragma: no cover - depends on the install
+    raise ImportError("the plots need matplotlib: pip install 'cobot_avoidance[plots]'") from _exc
+
+from .params import Params
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+    from .simulate import Trajectory
+
+#: Colours of joints 1–6 (matplotlib's tab10), so that a joint keeps its colour across figures.
+JOINT_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+
+
+def _title(traj: "Trajectory") -> str:
+    return f"{traj.scenario}, mode {traj.mode}" + ("" if traj.avoidance else ", no avoidance")
+
+
+def plot_joint_rotations(traj: "Trajectory", ax: "Axes") -> "Axes":
+    """θ₁…θ₆ over time, in [rad] (upper panels of Figs. 8–10)."""
+    for j in range(traj.q.shape[1]):
+        ax.plot(traj.t, traj.q[:, j], color=JOINT_COLORS[j % 6], label=f"θ{j + 1}")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("joint rotation [rad]")
+    ax.grid(True, alpha=0.3)
+    return ax
+
+
+def plot_joint_speeds(traj: "Trajectory", ax: "Axes", qd_max: float | None = None) -> "Axes":
+    """θ̇₁…θ̇₆ over time, in [rad/s], with the saturation ±θ̇max dashed (lower panels of Figs. 8–10)."""
+    for j in range(traj.qd.shape[1]):
+        ax.plot(traj.t, traj.qd[:, j], color=JOINT_COLORS[j % 6], label=f"θ̇{j + 1}")
+    if qd_max is not None:
+        for sign in (1.0, -1.0):
+            ax.axhline(sign * qd_max, color="0.3", linestyle="--", linewidth=0.8)
+        ax.text(traj.t[0] if len(traj.t) else 0.0, qd_max, " θ̇max", va="bottom", fontsize=8, color="0.3")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("joint speed [rad/s]")
+    ax.grid(True, alpha=0.3)
+    return ax
+
+
+def plot_clearance(traj: "Trajectory", ax: "Axes", r_min: float | None = None) -> "Axes":
+    """Distances over time, in [m]: d_o of the closest pair, the clearance, the mesh distance,
+    the safety radius r of the pair and r_min (eq. 13); avoidance intervals shaded."""
+    t = traj.t
+    finite = np.isfinite(traj.closest_distance)
+    if finite.any():
+        ax.plot(t, np.where(finite, traj.closest_distance, np.nan), color="tab:blue", label="d_o (closest pair)")
+    if np.isfinite(traj.clearance).any():
+        ax.plot(t, np.where(np.isfinite(traj.clearance), traj.clearance, np.nan), color="tab:cyan",
+                linestyle=":", label="clearance (all segments)")
+    if np.isfinite(traj.mesh_distance).any():
+        ax.plot(t, np.where(np.isfinite(traj.mesh_distance), traj.mesh_distance, np.nan), color="tab:gray",
+                linewidth=0.9, label="distance to meshes")
+    if np.any(traj.safety_radius > 0):
+        ax.plot(t, traj.safety_radius, color="tab:orange", linewidth=1.6, label="r (safety radius)")
+    if r_min is not None:
+        ax.axhline(r_min, color="tab:red", linestyle="--", linewidth=1.0, label=f"r_min = {r_min:g} m")
+    ax.axhline(0.0, color="k", linewidth=0.6)
+    active = traj.activation > 0
+    if active.any():
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], active.astype(int), [0]])))
+        for start, stop in zip(edges[::2], edges[1::2]):
+            ax.axvspan(t[start], t[min(stop, len(t) - 1)], color="tab:orange", alpha=0.12, linewidth=0)
+    top = np.nanmax(np.concatenate([traj.safety_radius, np.where(finite, traj.closest_distance, np.nan), [0.05]]))
+    ax.set_ylim(min(-0.02, float(np.nanmin(np.where(finite, traj.closest_distance, 0.0))) - 0.02),
+                max(0.3, min(float(top) * 1.2, 1.0)))
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("distance [m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="upper right")
+    return ax
+
+
+def plot_path_3d(traj: "Trajectory", ax: "Axes") -> "Axes":
+    """End-effector path, desired path and obstacle tracks in the base frame, in [m] (3D axes)."""
+    p = np.vstack([traj.ee_pos, traj.final_ee_pos[None, :]])
+    ax.plot(p[:, 0], p[:, 1], p[:, 2], color="k", label="end-effector")
+    d = traj.ee_pos_desired
+    ax.plot(d[:, 0], d[:, 1], d[:, 2], color="tab:green", linestyle="--", label="desired")
+    ax.scatter(*p[0], color="k", marker="o", s=15)
+    ax.scatter(*p[-1], color="k", marker="x", s=25)
+    pts = [p, d]
+    for m in range(traj.obstacle_pos.shape[1]):
+        o = traj.obstacle_pos[:, m]
+        ax.plot(o[:, 0], o[:, 1], o[:, 2], color="m", alpha=0.6, label="obstacle" if m == 0 else None)
+        ax.scatter(*o[0], color="m", s=12)
+        pts.append(o)
+    allp = np.vstack(pts)
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    half = 0.55 * max(float(np.max(hi - lo)), 0.05)  # equal scales: a sphere stays a sphere
+    mid = 0.5 * (lo + hi)
+    for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), mid):
+        setter(c - half, c + half)
+    ax.set_box_aspect((1.0, 1.0, 1.0))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(fontsize=7, loc="upper left")
+    return ax
+
+
+def plot_joints(traj: "Trajectory", params: Params | None = None) -> Figure:
+    """Figs. 8–10: joint rotations (top) and speeds (bottom) over time, saturation dashed."""
+    params = params or Params()
+    fig = Figure(figsize=(7.0, 5.5), layout="constrained")
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    plot_joint_rotations(traj, ax1)
+    plot_joint_speeds(traj, ax2, params.qd_max)
+    ax1.legend(fontsize=7, ncol=6, loc="upper left")
+    ax1.set_xlabel("")
+    fig.suptitle(_title(traj))
+    return fig
+
+
+def plot_run(traj: "Trajectory", params: Params | None = None) -> Figure:
+    """One run on one page: joint rotations, joint speeds, distances with r and r_min, 3D path.
+
+    Args:
+        traj: The run.
+        params: Its parameters, for θ̇max and r_min (defaults: :class:`Params`, Table 2).
+    """
+    params = params or Params()
+    fig = Figure(figsize=(12.0, 8.0), layout="constrained")
+    grid = fig.add_gridspec(2, 2)
+    ax_q = fig.add_subplot(grid[0, 0])
+    ax_qd = fig.add_subplot(grid[1, 0], sharex=ax_q)
+    ax_d = fig.add_subplot(grid[0, 1])
+    ax_3d = fig.add_subplot(grid[1, 1], projection="3d")
+    plot_joint_rotations(traj, ax_q)
+    ax_q.legend(fontsize=7, ncol=6, loc="upper left")
+    plot_joint_speeds(traj, ax_qd, params.qd_max)
+    plot_clearance(traj, ax_d, params.r_min)
+    plot_path_3d(traj, ax_3d)
+    fig.suptitle(_title(traj))
+    return fig
+
+
+def plot_modes(trajs: "Sequence[Trajectory] | Mapping[str, Trajectory]", params: Params | None = None,
+               clearance: bool = True) -> Figure:
+    """Runs side by side, one column each (e.g. modes I, II, III): joints, speeds and distances,
+    with the y axes of a row shared so the columns compare at a glance."""
+    params = params or Params()
+    items = list(trajs.items()) if isinstance(trajs, Mapping) else [(_title(t), t) for t in trajs]
+    rows = 3 if clearance else 2
+    fig = Figure(figsize=(4.2 * len(items), 2.6 * rows + 0.6), layout="constrained")
+    axes = np.atleast_2d(fig.subplots(rows, len(items), sharex="col", sharey="row", squeeze=False))
+    for c, (label, traj) in enumerate(items):
+        plot_joint_rotations(traj, axes[0, c])
+        plot_joint_speeds(traj, axes[1, c], params.qd_max)
+        axes[0, c].set_title(label)
+        if clearance:
+            plot_clearance(traj, axes[2, c], params.r_min)
+            if c < len(items) - 1:
+                axes[2, c].get_legend().remove()
+    axes[0, 0].legend(fontsize=7, ncol=3, loc="upper left")
+    return fig
+
+
+def plot_sweep(values: Sequence[float], series: Mapping[str, Sequence[float]], *, xlabel: str,
+               ylabels: Mapping[str, str], title: str = "") -> Figure:
+    """A parameter sweep: one panel per metric in ``series`` against ``values``.
+
+    Args:
+        values: The swept parameter values.
+        series: metric name -> one value per swept value.
+        xlabel: Label of the swept parameter, with its unit.
+        ylabels: metric name -> axis label with its unit.
+    """
+    fig = Figure(figsize=(3.6 * len(series), 3.2), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(series), squeeze=False)[0])
+    for ax, (name, ys) in zip(axes, series.items()):
+        ax.plot(values, ys, marker="o")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabels.get(name, name))
+        ax.grid(True, alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def save_figure(fig: Figure, path: "str | os.PathLike", dpi: int = 110) -> Path:
+    """Write ``fig`` to ``path`` (format from the suffix, e.g. ``.png`` through Agg)."""
+    path = Path(path)
+    fig.savefig(path, dpi=dpi)
+    return path
