@@ -25,6 +25,17 @@ class _Parser(argparse.ArgumentParser):
         raise InputError("arguments", message, f"see `{self.prog} --help`")
 
 
+def _replay_speed(text: str) -> float:
+    """argparse type of --speed: a finite factor > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text} (a replay factor such as 0.5, 1 or 4)")
+    return value
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="cobot-avoid", description="Adaptive obstacle avoidance for UR-class cobots (Scalera et al. 2021).")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
@@ -37,7 +48,7 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--json", type=Path, help="write the metrics as one JSON object")
     run.add_argument("--trajectory", type=Path, help="write the recorded arrays to an .npz file")
     run.add_argument("--view", action="store_true", help="stream the run to a meshcat viewer on 127.0.0.1 (prints its URL)")
-    run.add_argument("--speed", type=float, default=1.0, help="replay speed of --view, times real time (default 1)")
+    run.add_argument("--speed", type=_replay_speed, default=1.0, help="replay speed of --view, times real time (default 1)")
     run.add_argument("--zmq-url", default=None, metavar="URL",
                      help="stream to a running meshcat server at this ZMQ address instead of starting one")
     run.add_argument("--html", type=Path, metavar="PATH", help="write a self-contained meshcat animation of the run")
@@ -90,8 +101,6 @@ def _show(args, traj) -> None:
     """The optional outputs of `run` that look at the trajectory: --html, --plot, --view/--zmq-url."""
     if not (args.html or args.plot or args.view or args.zmq_url):
         return
-    if not (args.speed > 0 and math.isfinite(args.speed)):
-        raise InputError("--speed", f"must be > 0, got {args.speed:g}", "a replay factor such as 0.5, 1 or 4")
     from .scenarios import load_scenario
 
     scenario = load_scenario(args.scenario)

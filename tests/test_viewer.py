@@ -1,0 +1,218 @@
+"""The meshcat viewer: what each frame draws, the recording, the live stream, the CLI flags."""
+
+from __future__ import annotations
+
+import base64
+import collections
+import re
+import struct
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("meshcat")
+
+import umsgpack  # noqa: E402  (a meshcat dependency)
+
+from cobot_avoidance import viewer  # noqa: E402
+from cobot_avoidance.cli import main  # noqa: E402
+from cobot_avoidance.scenarios import load_scenario  # noqa: E402
+from cobot_avoidance.simulate import simulate  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def short_run():
+    """fixed-pose in mode II, cut at 1.2 s: the obstacle has entered r and the wrist is pushed."""
+    scenario = replace(load_scenario("fixed-pose"), duration=1.2)
+    return simulate(scenario, "II", mesh_distance=False)
+
+
+class _Capture:
+    """A sink that keeps the last placement and visibility of every path."""
+
+    def __init__(self):
+        self.placed = {}
+        self.shown = {}
+
+    def place(self, path, position, rotation, scale=None):
+        self.placed[path] = (np.array(position, float), np.array(rotation, float),
+                             None if scale is None else np.array(scale, float))
+
+    def visible(self, path, flag):
+        self.shown[path] = bool(flag)
+
+
+def _decode(recording):
+    return [umsgpack.unpackb(c) for c in recording.commands]
+
+
+def test_activation_level_bins_a_v_by_quarters():
+    assert [viewer.activation_level(a) for a in (0.0, 1e-6, 0.25, 0.2501, 0.5, 0.51, 0.75, 0.9, 1.0)] == \
+        [0, 1, 1, 2, 2, 3, 3, 4, 4]
+
+
+def test_sample_indices_cover_the_run_at_the_frame_rate():
+    idx = viewer.sample_indices(2000, 1e-3, 30.0)
+    assert idx[0] == 0 and idx[-1] == 1999
+    assert len(idx) == 61
+    steps = np.diff(idx)
+    assert set(steps[:-1]) == {33, 34} and 1 <= steps[-1] <= 34  # 1/30 s = 33.3 steps of 1 ms
+
+
+def test_capsule_parts_span_each_segment_with_the_safety_radius(short_run, ur5):
+    k = int(np.argmax(short_run.activation))
+    frame = viewer.frame_at(short_run, ur5, k)
+    scene = viewer.CobotScene(viewer.Recording().visualizer(), ur5, short_run.obstacle_radius)
+    sink = _Capture()
+    scene.show(frame, sink)
+    r = short_run.safety_radius[k]
+    assert r == pytest.approx(0.1125, abs=1e-9)  # r(0.25 m/s) on the ramp of Fig. 4a
+    for seg in ur5.segments:
+        a, b = frame.points[seg.proximal], frame.points[seg.distal]
+        p, R, s = sink.placed[viewer.CobotScene.capsule_path(seg.name, "cylinder")]
+        np.testing.assert_allclose(p, 0.5 * (a + b), atol=1e-12)
+        np.testing.assert_allclose(R[:, 1], (b - a) / np.linalg.norm(b - a), atol=1e-9)  # three.js axis y
+        np.testing.assert_allclose(s, [r, np.linalg.norm(b - a), r], atol=1e-12)
+        for part, end in (("proximal", a), ("distal", b)):
+            p, R, s = sink.placed[viewer.CobotScene.capsule_path(seg.name, part)]
+            np.testing.assert_allclose(p, end, atol=1e-12)
+            np.testing.assert_allclose(s, [r, r, r], atol=1e-12)  # round caps: a uniform scale
+
+
+def test_only_the_pushed_segment_is_coloured_by_its_activation(short_run, ur5):
+    scene = viewer.CobotScene(viewer.Recording().visualizer(), ur5, short_run.obstacle_radius)
+    for k in (0, int(np.argmax(short_run.activation))):
+        frame = viewer.frame_at(short_run, ur5, k)
+        sink = _Capture()
+        scene.show(frame, sink)
+        active = int(short_run.active_link[k])
+        for s, seg in enumerate(ur5.segments):
+            want = viewer.activation_level(short_run.activation[k]) if s == active else 0
+            for part in ("cylinder", "proximal", "distal"):
+                shown = [lv for lv in range(5) if sink.shown[viewer.CobotScene.capsule_path(seg.name, part, lv)]]
+                assert shown == [want]
+    assert int(short_run.active_link[np.argmax(short_run.activation)]) == 7  # F-G, the last link
+
+
+def test_repulsion_arrow_starts_at_P_r_and_points_away_from_the_obstacle(short_run, ur5):
+    k = int(np.argmax(short_run.activation))
+    frame = viewer.frame_at(short_run, ur5, k)
+    p_r, vec = frame.repulsion
+    seg = ur5.segments[int(short_run.active_link[k])]
+    a, b = frame.points[seg.proximal], frame.points[seg.distal]
+    centre = short_run.obstacle_pos[k, 0]
+    # P_r lies on the segment and is the point of it closest to the obstacle's centre ...
+    x = np.dot(p_r - a, b - a) / np.dot(b - a, b - a)
+    np.testing.assert_allclose(p_r, a + np.clip(x, 0, 1) * (b - a), atol=1e-12)
+    ts = np.linspace(0, 1, 2001)
+    assert np.linalg.norm(p_r - centre) <= np.min(np.linalg.norm(a + ts[:, None] * (b - a) - centre, axis=1)) + 1e-9
+    # ... at the distance the controller recorded, and the arrow is a_v * ARROW_LENGTH along d_o
+    assert np.linalg.norm(p_r - centre) - short_run.obstacle_radius[0] == pytest.approx(short_run.closest_distance[k], abs=1e-9)
+    np.testing.assert_allclose(vec, short_run.activation[k] * viewer.ARROW_LENGTH * (p_r - centre) / np.linalg.norm(p_r - centre),
+                               atol=1e-12)
+    assert viewer.frame_at(short_run, ur5, 0).repulsion is None
+
+
+def test_arrow_is_hidden_when_no_segment_is_pushed(short_run, ur5):
+    scene = viewer.CobotScene(viewer.Recording().visualizer(), ur5, short_run.obstacle_radius)
+    sink = _Capture()
+    scene.show(viewer.frame_at(short_run, ur5, 0), sink)
+    assert sink.shown["cobot/repulsion"] is False
+    scene.show(viewer.frame_at(short_run, ur5, int(np.argmax(short_run.activation))), sink)
+    assert sink.shown["cobot/repulsion"] is True
+
+
+def test_stl_normals_are_recomputed_from_the_vertices():
+    tri = [0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0]  # zero normal, then a triangle in the xy plane
+    data = b"x" * 80 + struct.pack("<I", 1) + struct.pack("<12f", *tri) + b"\0\0"
+    out = viewer.stl_with_normals(data)
+    assert len(out) == len(data) and out[:84] == data[:84]
+    np.testing.assert_allclose(struct.unpack("<3f", out[84:96]), [0.0, 0.0, 1.0])
+    assert viewer.stl_with_normals(b"solid ascii\n") == b"solid ascii\n"
+
+
+def test_recording_sends_every_object_once_and_animates_the_capsules(short_run, ur5):
+    rec = viewer.record_scene(short_run, ur5, fps=30.0)
+    cmds = _decode(rec)
+    objects = collections.Counter(c["path"] for c in cmds if c["type"] == "set_object")
+    assert objects and max(objects.values()) == 1
+    robot_meshes = [p for p in objects if "/cobot/robot/visuals/" in p]
+    assert len(robot_meshes) == len(ur5.collision_model.geometryObjects)  # collision meshes as visuals
+    assert sum("/cobot/capsules/" in p for p in objects) == 8 * 3 * 5  # 8 segments, 3 parts, 5 colours
+    anims = [c for c in cmds if c["type"] == "set_animation"]
+    assert len(anims) == 1 and cmds[-1]["type"] == "set_animation"  # after every object exists
+    clips = {a["path"]: a["clip"] for a in anims[0]["animations"]}
+    cyl = clips["/meshcat/cobot/capsules/F-G/cylinder"]
+    tracks = {t["name"]: t for t in cyl["tracks"]}
+    assert set(tracks) == {".position", ".quaternion", ".scale"}
+    n_frames = len(viewer.sample_indices(len(short_run.t), short_run.dt, 30.0))
+    assert cyl["fps"] == 30.0 and tracks[".position"]["keys"][-1]["time"] == n_frames - 1
+    assert len(tracks[".position"]["keys"]) > n_frames // 2  # the wrist moves
+    # the scale is the radius on x and z, r(0.25 m/s) = 0.1125 m all along, and the length on y
+    scales = np.array([key["value"] for key in tracks[".scale"]["keys"]])
+    np.testing.assert_allclose(scales[:, [0, 2]], 0.1125, rtol=1e-6)
+    length_FG = np.linalg.norm(ur5.kinematics(short_run.q[0]).points[8] - ur5.kinematics(short_run.q[0]).points[7])
+    assert scales[0, 1] == pytest.approx(length_FG, rel=1e-6)
+    # the fixed base segment does not move: its track keeps only its end keys
+    base = {t["name"]: t for t in clips["/meshcat/cobot/capsules/O-A/cylinder"]["tracks"]}
+    assert len(base[".position"]["keys"]) == 2
+
+
+def test_html_is_self_contained_and_small_with_collision_meshes(short_run, ur5, tmp_path):
+    small = viewer.record_html(short_run, tmp_path / "small.html", ur5)
+    big = viewer.record_html(short_run, None, ur5, collision_as_visual=False)
+    assert (tmp_path / "small.html").read_text(encoding="utf-8") == small
+    assert "<script src" not in small and "MeshCat.Viewer" in small
+    assert 1.0e6 < len(small) < 2.2e6
+    assert len(big) > 4 * len(small)  # the URDF's Collada meshes weigh ~ 10 MB
+
+
+def test_live_stream_sends_meshes_once_then_only_transforms(short_run):
+    with viewer.LiveViewer("ur5") as live:
+        assert live.url.startswith("http://127.0.0.1:")
+        sent = []
+        send = live.vis.window.send
+
+        def spy(cmd):
+            sent.append(cmd.lower())
+            return send(cmd)
+
+        live.vis.window.send = spy
+        now = [0.0]
+        frames = live.play(short_run, speed=2.0, fps=25.0, clock=lambda: now[0],
+                           sleep=lambda s: now.__setitem__(0, now[0] + s))
+        # 1.2 s at 2x real time and 25 frames per second: 15 intervals of 0.08 s of simulated time
+        assert frames == 16
+        load_end = max(i for i, c in enumerate(sent) if c["type"] == "set_object" and "/trail/" not in c["path"])
+        streamed = sent[load_end + 1:]
+        assert {c["type"] for c in streamed} <= {"set_transform", "set_property", "set_object"}
+        assert all("/trail/" in c["path"] for c in streamed if c["type"] == "set_object")
+        objects = collections.Counter(c["path"] for c in sent if c["type"] == "set_object")
+        assert max(objects.values()) == 1
+        # the base link never moves, so it is placed once
+        base = [c for c in sent if c["type"] == "set_transform" and c["path"].endswith("/capsules/O-A/cylinder")]
+        assert len(base) == 1
+        # the server holds the scene for a browser that connects later
+        scene = [umsgpack.unpackb(base64.b64decode(b)) for b in re.findall(r"octet-binary;base64,([A-Za-z0-9+/=]+)", live.vis.static_html())]
+        held = {c["path"] for c in scene if c["type"] == "set_object"}
+        assert set(objects) <= held
+        server = live.server
+        with viewer.LiveViewer("ur5", zmq_url=live.zmq_url) as attached:  # a second client, one server
+            assert attached.server is None and attached.url == live.url
+        assert server.poll() is None  # closing the attached client leaves the server running
+    assert server.poll() is not None  # closing the owner ends the server it started
+
+
+def test_cli_writes_the_html_and_the_plot(tmp_path, capsys):
+    html, png = tmp_path / "run.html", tmp_path / "run.png"
+    assert main(["run", "fixed-pose", "--mode", "II", "--html", str(html), "--plot", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert f"wrote {html}" in out and f"wrote {png}" in out
+    assert 1.0e6 < html.stat().st_size < 2.2e6
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_rejects_a_non_positive_speed(capsys):
+    assert main(["run", "fixed-pose", "--view", "--speed", "0"]) == 2
+    assert "--speed" in capsys.readouterr().err
