@@ -16,6 +16,8 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
+#include <numpy/arrayobject.h>
 #include <math.h>
 #include <string.h>
 
@@ -111,15 +113,141 @@ static void jacobi_eigen(double *G, int m, double *w, double *V)
         w[i] = G[i * m + i];
 }
 
+/* Eigenvalues of a symmetric m x m matrix (m <= 6): Householder tridiagonalisation, then implicit
+ * QL with Wilkinson-like shifts (the tqli scheme). G is overwritten. Returns 0 on success. */
+static int sym_eigenvalues(double *G, int m, double *d)
+{
+    double e[6];
+    for (int k = 0; k + 2 < m; k++) {
+        double norm2 = 0.0;
+        for (int i = k + 1; i < m; i++)
+            norm2 += G[i * m + k] * G[i * m + k];
+        double xnorm = sqrt(norm2);
+        if (xnorm == 0.0)
+            continue;
+        double x0 = G[(k + 1) * m + k];
+        double alpha = x0 > 0.0 ? -xnorm : xnorm;
+        double v[6] = {0, 0, 0, 0, 0, 0};
+        for (int i = k + 1; i < m; i++)
+            v[i] = G[i * m + k];
+        v[k + 1] -= alpha;
+        double vn2 = 0.0;
+        for (int i = k + 1; i < m; i++)
+            vn2 += v[i] * v[i];
+        if (vn2 == 0.0)
+            continue;
+        double inv = 1.0 / sqrt(vn2);
+        for (int i = k + 1; i < m; i++)
+            v[i] *= inv;
+        /* A <- H A H on the trailing block, H = I - 2 v v^T: p = A v, K = v.p, q = p - K v */
+        double pv[6] = {0, 0, 0, 0, 0, 0}, K = 0.0;
+        for (int i = k + 1; i < m; i++) {
+            double acc = 0.0;
+            for (int j = k + 1; j < m; j++)
+                acc += G[i * m + j] * v[j];
+            pv[i] = acc;
+            K += v[i] * acc;
+        }
+        for (int i = k + 1; i < m; i++)
+            pv[i] -= K * v[i];
+        for (int i = k + 1; i < m; i++)
+            for (int j = k + 1; j < m; j++)
+                G[i * m + j] -= 2.0 * (v[i] * pv[j] + pv[i] * v[j]);
+        G[(k + 1) * m + k] = G[k * m + (k + 1)] = alpha;
+        for (int i = k + 2; i < m; i++)
+            G[i * m + k] = G[k * m + i] = 0.0;
+    }
+    for (int i = 0; i < m; i++) {
+        d[i] = G[i * m + i];
+        e[i] = (i + 1 < m) ? G[(i + 1) * m + i] : 0.0;
+    }
+    for (int l = 0; l < m; l++) {
+        int iter = 0, mm;
+        do {
+            for (mm = l; mm < m - 1; mm++) {
+                double dd = fabs(d[mm]) + fabs(d[mm + 1]);
+                if (fabs(e[mm]) <= 1e-16 * dd)
+                    break;
+            }
+            if (mm != l) {
+                if (iter++ == 60)
+                    return -1;
+                double g = (d[l + 1] - d[l]) / (2.0 * e[l]);
+                double r = sqrt(g * g + 1.0);
+                g = d[mm] - d[l] + e[l] / (g + (g >= 0.0 ? fabs(r) : -fabs(r)));
+                double s = 1.0, c = 1.0, p = 0.0;
+                int i;
+                for (i = mm - 1; i >= l; i--) {
+                    double f = s * e[i], b = c * e[i];
+                    e[i + 1] = (r = sqrt(f * f + g * g)); /* values are Jacobian-sized: no overflow */
+                    if (r == 0.0) {
+                        d[i + 1] -= p;
+                        e[mm] = 0.0;
+                        break;
+                    }
+                    s = f / r;
+                    c = g / r;
+                    g = d[i + 1] - p;
+                    r = (d[i] - g) * s + 2.0 * c * b;
+                    d[i + 1] = g + (p = s * r);
+                    g = c * r - b;
+                }
+                if (r == 0.0 && i >= l)
+                    continue;
+                d[l] -= p;
+                e[l] = g;
+                e[mm] = 0.0;
+            }
+        } while (mm != l);
+    }
+    return 0;
+}
+
+/* Solve (G + lam2 I) y = b by Cholesky (G symmetric m x m, row-major). Returns 0 on success. */
+static int cholesky_solve(const double *G, int m, double lam2, const double *b, double *y)
+{
+    double L[36];
+    for (int i = 0; i < m; i++) {
+        for (int j = 0; j <= i; j++) {
+            double acc = G[i * m + j] + (i == j ? lam2 : 0.0);
+            for (int k = 0; k < j; k++)
+                acc -= L[i * m + k] * L[j * m + k];
+            if (i == j) {
+                if (!(acc > 0.0))
+                    return -1;
+                L[i * m + i] = sqrt(acc);
+            } else {
+                L[i * m + j] = acc / L[j * m + j];
+            }
+        }
+    }
+    double z[6];
+    for (int i = 0; i < m; i++) {
+        double acc = b[i];
+        for (int k = 0; k < i; k++)
+            acc -= L[i * m + k] * z[k];
+        z[i] = acc / L[i * m + i];
+    }
+    for (int i = m - 1; i >= 0; i--) {
+        double acc = z[i];
+        for (int k = i + 1; k < m; k++)
+            acc -= L[k * m + i] * y[k];
+        y[i] = acc / L[i * m + i];
+    }
+    return 0;
+}
+
 /*
  * Damped least squares, eq. (4): x = A^T (A A^T + lambda^2 I)^-1 b for A (m x 6, row-major), m <= 6,
  * with lambda^2 = 0 if sigma_min >= eps, else (1 - (sigma_min/eps)^2) lambda_max^2.
- * Returns lambda^2; sigma_min in *smin. Without damping, directions with
- * sigma <= DROP_RCOND * sigma_max are left out (as the plain path does).
+ * Returns lambda^2; sigma_min in *smin. sigma_min comes from the eigenvalues of A A^T; the solve is a
+ * Cholesky factorisation of A A^T + lambda^2 I. Without damping and with a (numerically) singular A,
+ * directions with sigma <= DROP_RCOND * sigma_max are left out (as the plain path does), through a
+ * Jacobi eigen-decomposition.
  */
 static double dls_solve(const double *A, int m, const double *b, double eps, double lmax, double *x, double *smin)
 {
-    double G[36], V[36], w[6], y[6], z[6];
+    double G[36], G2[36], V[36], w[6], y[6], z[6];
     for (int i = 0; i < m; i++)
         for (int j = i; j < m; j++) {
             double acc = 0.0;
@@ -127,7 +255,12 @@ static double dls_solve(const double *A, int m, const double *b, double eps, dou
                 acc += A[i * NJ + k] * A[j * NJ + k];
             G[i * m + j] = G[j * m + i] = acc;
         }
-    jacobi_eigen(G, m, w, V);
+    memcpy(G2, G, sizeof(double) * (size_t)(m * m));
+    int fast = sym_eigenvalues(G2, m, w) == 0;
+    if (!fast) {
+        memcpy(G2, G, sizeof(double) * (size_t)(m * m));
+        jacobi_eigen(G2, m, w, V);
+    }
     double wmin = w[0], wmax = w[0];
     for (int i = 1; i < m; i++) {
         if (w[i] < wmin) wmin = w[i];
@@ -139,7 +272,21 @@ static double dls_solve(const double *A, int m, const double *b, double eps, dou
         double r = sigma_min / eps;
         lam2 = (1.0 - r * r) * lmax * lmax;
     }
+    *smin = sigma_min;
     double drop = (lam2 > 0.0) ? -1.0 : DROP_RCOND * DROP_RCOND * (wmax > 0.0 ? wmax : 0.0);
+    if (fast && wmin > drop && cholesky_solve(G, m, lam2, b, y) == 0) {
+        for (int j = 0; j < NJ; j++) {
+            double acc = 0.0;
+            for (int i = 0; i < m; i++)
+                acc += A[i * NJ + j] * y[i];
+            x[j] = acc;
+        }
+        return lam2;
+    }
+    if (fast) { /* eigenvectors are needed to leave directions out */
+        memcpy(G2, G, sizeof(double) * (size_t)(m * m));
+        jacobi_eigen(G2, m, w, V);
+    }
     for (int k = 0; k < m; k++) { /* z = diag(1/(w + lam2)) V^T b */
         double acc = 0.0;
         for (int i = 0; i < m; i++)
@@ -159,66 +306,70 @@ static double dls_solve(const double *A, int m, const double *b, double eps, dou
             acc += A[i * NJ + j] * y[i];
         x[j] = acc;
     }
-    *smin = sigma_min;
     return lam2;
 }
 
-typedef struct {
-    Py_buffer b;
-    int held;
-} Buf;
-
-static int get_buffer(PyObject *obj, Buf *buf, Py_ssize_t n, int writable, const char *name)
+/* A float64, C-contiguous, aligned ndarray of n values (n < 0: any size), else NULL with TypeError. */
+static double *array_data(PyObject *obj, Py_ssize_t n, int writable, const char *name, Py_ssize_t *size)
 {
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(obj, &buf->b, flags) < 0) {
-        PyErr_Clear();
+    if (!PyArray_Check(obj)) {
+        PyErr_Format(PyExc_TypeError, "%s: expected a numpy array", name);
+        return NULL;
+    }
+    PyArrayObject *a = (PyArrayObject *)obj;
+    int need = NPY_ARRAY_C_CONTIGUOUS | NPY_ARRAY_ALIGNED | (writable ? NPY_ARRAY_WRITEABLE : 0);
+    if (PyArray_TYPE(a) != NPY_DOUBLE || !PyArray_CHKFLAGS(a, need)) {
         PyErr_Format(PyExc_TypeError, "%s: expected a C-contiguous float64 array", name);
-        return -1;
-    }
-    buf->held = 1;
-    if (buf->b.format == NULL || strcmp(buf->b.format, "d") != 0 || (n >= 0 && buf->b.len != n * (Py_ssize_t)sizeof(double))) {
-        PyErr_Format(PyExc_TypeError, "%s: expected %zd float64 values", name, n);
-        return -1;
-    }
-    return 0;
-}
-
-static void release(Buf *bufs, int n)
-{
-    for (int i = 0; i < n; i++)
-        if (bufs[i].held)
-            PyBuffer_Release(&bufs[i].b);
-}
-
-/* step(chain, prm, link_r, q, p_d, R_d, v_d, w_d, obs_p, obs_v, obs_r, last_qd, out, mode, avoidance, relative, scale) */
-static PyObject *kernel_step(PyObject *self, PyObject *args)
-{
-    PyObject *o[13];
-    int mode, avoidance, relative, scale;
-    if (!PyArg_ParseTuple(args, "OOOOOOOOOOOOOiiii", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6], &o[7], &o[8],
-                          &o[9], &o[10], &o[11], &o[12], &mode, &avoidance, &relative, &scale))
         return NULL;
-    static const char *names[13] = {"chain", "prm", "link_r", "q", "p_d", "R_d", "v_d", "w_d", "obs_p", "obs_v",
-                                    "obs_r", "last_qd", "out"};
-    static const Py_ssize_t sizes[13] = {162, 10, NS, NJ, 3, 9, 3, 3, -1, -1, -1, NJ, OUT_SIZE};
-    Buf bufs[13];
-    memset(bufs, 0, sizeof(bufs));
-    for (int i = 0; i < 13; i++)
-        if (get_buffer(o[i], &bufs[i], sizes[i], i == 12, names[i]) < 0) {
-            release(bufs, 13);
+    }
+    Py_ssize_t len = PyArray_SIZE(a);
+    if (n >= 0 && len != n) {
+        PyErr_Format(PyExc_TypeError, "%s: expected %zd values, got %zd", name, n, len);
+        return NULL;
+    }
+    if (size)
+        *size = len;
+    return (double *)PyArray_DATA(a);
+}
+
+/*
+ * step(consts, q, p_d, R_d, v_d, w_d, obs_p, obs_v, obs_r, last_out, out, mode, avoidance, relative, scale)
+ * consts = chain (162) | prm (10) | link_r (8); last_out: the previous result vector (its q-dot is
+ * used by the relative-speed ramp); out: written.
+ */
+static PyObject *kernel_step(PyObject *self, PyObject *const *argv, Py_ssize_t argc)
+{
+    (void)self;
+    if (argc != 15) {
+        PyErr_SetString(PyExc_TypeError, "step() takes 15 arguments");
+        return NULL;
+    }
+    static const char *names[11] = {"consts", "q", "target.position", "target.rotation", "target.linear_velocity",
+                                    "target.angular_velocity", "obstacles.positions", "obstacles.velocities",
+                                    "obstacles.radii", "last_out", "out"};
+    static const Py_ssize_t sizes[11] = {180, NJ, 3, 9, 3, 3, -1, -1, -1, OUT_SIZE, OUT_SIZE};
+    double *ptr[11];
+    Py_ssize_t len[11];
+    for (int i = 0; i < 11; i++)
+        if ((ptr[i] = array_data(argv[i], sizes[i], i == 10, names[i], &len[i])) == NULL)
             return NULL;
-        }
-    Py_ssize_t M = bufs[10].b.len / (Py_ssize_t)sizeof(double);
-    if (bufs[8].b.len != 3 * M * (Py_ssize_t)sizeof(double) || bufs[9].b.len != 3 * M * (Py_ssize_t)sizeof(double)) {
-        release(bufs, 13);
-        PyErr_SetString(PyExc_TypeError, "obs_p, obs_v: expected (M, 3) float64 arrays matching obs_r (M,)");
+    int flag[4];
+    for (int i = 0; i < 4; i++) {
+        long v = PyLong_AsLong(argv[11 + i]);
+        if (v == -1 && PyErr_Occurred())
+            return NULL;
+        flag[i] = (int)v;
+    }
+    const int mode = flag[0], avoidance = flag[1], relative = flag[2], scale = flag[3];
+    Py_ssize_t M = len[8];
+    if (len[6] != 3 * M || len[7] != 3 * M) {
+        PyErr_SetString(PyExc_TypeError, "obstacles: positions and velocities must be (M, 3) for radii (M,)");
         return NULL;
     }
-    const double *chain = bufs[0].b.buf, *prm = bufs[1].b.buf, *link_r = bufs[2].b.buf, *q = bufs[3].b.buf;
-    const double *p_d = bufs[4].b.buf, *R_d = bufs[5].b.buf, *v_d = bufs[6].b.buf, *w_d = bufs[7].b.buf;
-    const double *obs_p = bufs[8].b.buf, *obs_v = bufs[9].b.buf, *obs_r = bufs[10].b.buf, *last_qd = bufs[11].b.buf;
-    double *out = bufs[12].b.buf;
+    const double *chain = ptr[0], *prm = ptr[0] + 162, *link_r = ptr[0] + 172, *q = ptr[1];
+    const double *p_d = ptr[2], *R_d = ptr[3], *v_d = ptr[4], *w_d = ptr[5];
+    const double *obs_p = ptr[6], *obs_v = ptr[7], *obs_r = ptr[8], *last_qd = ptr[9] + OUT_QD;
+    double *out = ptr[10];
 
     const double r_inf = prm[0], r_sup = prm[1], v_inf = prm[2], v_sup = prm[3], r_min = prm[4], v_rep = prm[5];
     const double k_e = prm[6], eps = prm[7], lmax = prm[8], qd_max = prm[9];
@@ -481,12 +632,11 @@ static PyObject *kernel_step(PyObject *self, PyObject *args)
         out[OUT_EE_ROT + i] = Ree[i];
     out[OUT_NONFINITE] = nonfinite; /* bit 1: obstacle data, bit 2: command */
     out[OUT_SIZE - 1] = 0.0;          /* spare */
-    release(bufs, 13);
     Py_RETURN_NONE;
 }
 
 static PyMethodDef methods[] = {
-    {"step", kernel_step, METH_VARARGS, "One control cycle (see controller.py); writes into `out`."},
+    {"step", (PyCFunction)(void (*)(void))kernel_step, METH_FASTCALL, "One control cycle (see controller.py); writes into `out`."},
     {NULL, NULL, 0, NULL},
 };
 
@@ -495,6 +645,7 @@ static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_kernel", "Compiled 
 
 PyMODINIT_FUNC PyInit__kernel(void)
 {
+    import_array();
     PyObject *m = PyModule_Create(&module);
     if (m == NULL)
         return NULL;

@@ -12,7 +12,8 @@ import enum
 import numpy as np
 
 from .errors import InputError, suggest
-from .geometry import ClosestPair, Obstacles, closest_pair
+from . import laws
+from .geometry import DIRECTION_EPS, ClosestPair, Obstacles, closest_pair, fallback_direction, segment_sphere_distances
 from .inverse import damped_pinv
 from .params import Params
 from .robot import Kinematics, Robot, point_jacobian
@@ -73,6 +74,19 @@ _ZERO3.setflags(write=False)
 OUT_QD, OUT_QD_RAW, OUT_SATURATED, OUT_SEGMENT, OUT_OBSTACLE, OUT_DISTANCE = 0, 6, 12, 13, 14, 15
 OUT_X, OUT_POINT, OUT_DIRECTION, OUT_CLEARANCE, OUT_RADIUS, OUT_ACTIVATION = 16, 17, 20, 23, 24, 25
 OUT_ERROR, OUT_SIGMA_MIN, OUT_DAMPED, OUT_EE_POS, OUT_EE_ROT, OUT_NONFINITE, OUT_SIZE = 26, 32, 33, 34, 37, 46, 48
+#: Protective-stop code (:data:`STOP_REASONS`), in the slot both backends leave at 0.
+OUT_STOP = OUT_SIZE - 1
+
+#: Why a step commanded a protective stop (zero joint velocity). Codes 1-4 latch: the stop lasts
+#: until obstacle data that is valid, fresh and newer than the faulty sample arrives.
+STOP_NONE, STOP_STALE, STOP_NONFINITE, STOP_FUTURE, STOP_NO_STAMP, STOP_COMMAND = 0, 1, 2, 3, 4, 5
+STOP_REASONS = {
+    STOP_STALE: "stale obstacle data",
+    STOP_NONFINITE: "non-finite obstacle data",
+    STOP_FUTURE: "obstacle data stamped in the future",
+    STOP_NO_STAMP: "obstacle data without a timestamp",
+    STOP_COMMAND: "non-finite command (non-finite q or target)",
+}
 
 
 class StepResult:
@@ -167,8 +181,16 @@ class StepResult:
         return int(self.out[OUT_SEGMENT]) if self.out[OUT_ACTIVATION] > 0.0 else -1
 
     @property
+    def stop_reason(self) -> str | None:
+        """Why the command is a protective stop (:data:`STOP_REASONS`), ``None`` when it is not."""
+        return STOP_REASONS.get(int(self.out[OUT_STOP]))
+
+    @property
     def status(self) -> str:
-        """``"avoiding"``, ``"saturated"``, ``"singular-damped"`` or ``"ok"`` (first that holds)."""
+        """``"protective-stop"``, ``"avoiding"``, ``"saturated"``, ``"singular-damped"`` or ``"ok"``
+        (the first that holds); :attr:`stop_reason` tells why a stop happened."""
+        if self.out[OUT_STOP] != STOP_NONE:
+            return "protective-stop"
         if self.activation > 0.0:
             return "avoiding"
         if self.saturated:
@@ -178,7 +200,8 @@ class StepResult:
         return "ok"
 
     def __repr__(self) -> str:
-        return f"StepResult(status={self.status!r}, qd={self.qd.round(6).tolist()})"
+        reason = f", reason={self.stop_reason!r}" if self.stop_reason else ""
+        return f"StepResult(status={self.status!r}{reason}, qd={self.qd.round(6).tolist()})"
 
 
 def orientation_error(R: np.ndarray, R_d: np.ndarray) -> np.ndarray:
@@ -254,41 +277,132 @@ class Controller:
         if backend == "kernel" and kernel is None:
             raise InputError("backend", f"the compiled kernel cannot run this controller: {why}", "backend='numpy' or 'auto'")
         self.backend = "kernel" if (kernel is not None and backend != "numpy") else "numpy"
-        self._kernel = kernel
-        self._chain = _chain_array(self.robot) if self.backend == "kernel" else None
-        self.last_qd = np.zeros(self.robot.nv)
+        self._kernel_step = kernel.step if self.backend == "kernel" else None
+        self._consts = (np.concatenate([_chain_array(self.robot), self._prm, self._link_r])
+                        if self.backend == "kernel" else None)
+        self._last = np.zeros(OUT_SIZE)  # the previous result vector (its q̇ feeds the relative ramp)
+        self._stopped, self._stop_stamp = STOP_NONE, None
+
+    @property
+    def last_qd(self) -> np.ndarray:
+        """The previous command, in [rad/s] (used by the relative-speed radius ramp)."""
+        return self._last[OUT_QD:OUT_QD + 6]
+
+    @last_qd.setter
+    def last_qd(self, value) -> None:
+        last = np.zeros(OUT_SIZE)
+        last[OUT_QD:OUT_QD + 6] = value
+        self._last = last
 
     def reset(self) -> None:
-        """Forget the previous command."""
-        self.last_qd = np.zeros(self.robot.nv)
+        """Forget the previous command and any protective stop."""
+        self._last = np.zeros(OUT_SIZE)
+        self._stopped, self._stop_stamp = STOP_NONE, None
 
-    def step(self, q: np.ndarray, target: Target, obstacles: Obstacles) -> StepResult:
+    @property
+    def stopped(self) -> bool:
+        """Whether a latched protective stop is in force (:meth:`step`)."""
+        return self._stopped != STOP_NONE
+
+    def step(self, q: np.ndarray, target: Target, obstacles: Obstacles, now: float | None = None) -> StepResult:
         """One control cycle.
 
         Args:
             q: Joint configuration, in [rad].
             target: Desired end-effector pose and twist.
-            obstacles: Obstacles at this instant.
+            obstacles: Obstacles at this instant, optionally with the time they were measured
+                (``obstacles.stamp``, in [s]).
+            now: The controller's clock, in [s], to judge the age of ``obstacles.stamp``. Give
+                both or neither; with neither (simulation), the data is taken as current.
 
         Returns:
             The saturated command and what the controller saw (:class:`StepResult`).
+
+        Sensor faults: obstacle data older than ``params.sensor_timeout``, stamped more than that
+        in the future, without a stamp while ``now`` is given, or containing NaN/inf, command a
+        protective stop (q̇ = 0, status ``"protective-stop"`` with :attr:`StepResult.stop_reason`)
+        from that step on, until a sample arrives that is valid, fresh and newer than the faulty
+        one. A non-finite command (non-finite q or target) is also replaced by zero and reported
+        as a stop, for that step only.
         """
+        fault = self._sensor_fault(obstacles, now)
+        if fault == STOP_NONE and self.backend == "numpy" and not _finite_obstacles(obstacles):
+            fault = STOP_NONFINITE
         out = np.empty(OUT_SIZE)
-        if self.backend == "kernel":
-            args = (q, target.position, target.rotation, target.linear_velocity, target.angular_velocity,
-                    obstacles.positions, obstacles.velocities, obstacles.radii, self.last_qd)
+        if fault == STOP_NONFINITE and self.backend == "numpy":
+            obstacles = Obstacles.empty()  # judged already; keep NaN out of the linear algebra
+        if self._kernel_step is not None:
+            mode, avoid, relative, scale = self._flags
             try:
-                self._kernel.step(self._chain, self._prm, self._link_r, *args, out, *self._flags)
-            except TypeError:  # not float64 / not contiguous / wrong size: convert once, then validate
-                self._kernel.step(self._chain, self._prm, self._link_r, *_as_kernel_args(args), out, *self._flags)
+                self._kernel_step(self._consts, q, target.position, target.rotation, target.linear_velocity,
+                                  target.angular_velocity, obstacles.positions, obstacles.velocities, obstacles.radii,
+                                  self._last, out, mode, avoid, relative, scale)
+            except TypeError:  # not float64 / not contiguous / wrong size: convert, validate, retry
+                args = _as_kernel_args((q, target.position, target.rotation, target.linear_velocity,
+                                        target.angular_velocity, obstacles.positions, obstacles.velocities,
+                                        obstacles.radii))
+                self._kernel_step(self._consts, *args, self._last, out, mode, avoid, relative, scale)
         else:
             self._step_numpy(q, target, obstacles, out)
-        self.last_qd = out[OUT_QD:OUT_QD + 6]
+        flags = int(out[OUT_NONFINITE])
+        if fault == STOP_NONFINITE:
+            flags |= 1
+            out[OUT_NONFINITE] = flags
+        elif flags & 1:
+            fault = STOP_NONFINITE
+        if fault != STOP_NONE:
+            stamp = obstacles.stamp
+            self._stopped = fault
+            self._stop_stamp = float(stamp) if stamp is not None and np.isfinite(stamp) else None
+        elif self._stopped != STOP_NONE:
+            stamp = obstacles.stamp
+            if stamp is not None and self._stop_stamp is not None and not stamp > self._stop_stamp:
+                fault = self._stopped  # no fresh sample since the fault yet
+            else:
+                self._stopped, self._stop_stamp = STOP_NONE, None
+        if fault == STOP_NONE and flags & 2:
+            fault = STOP_COMMAND
+        if fault != STOP_NONE:
+            out[OUT_QD:OUT_QD + 6] = 0.0
+            out[OUT_SATURATED] = 0.0
+        out[OUT_STOP] = fault
+        self._last = out
         return StepResult(out)
+
+    def _sensor_fault(self, obstacles: Obstacles, now: float | None) -> int:
+        """Stop code for the timing and finiteness of the obstacle data (0 when it is usable)."""
+        stamp = getattr(obstacles, "stamp", None)
+        if now is None:
+            if stamp is not None:
+                raise InputError("now", "is needed when the obstacle data carries a stamp",
+                                 "the controller's clock in s, or obstacles without a stamp")
+            return STOP_NONE
+        if stamp is None:
+            return STOP_NO_STAMP
+        age = float(now) - float(stamp)
+        if not np.isfinite(age):
+            return STOP_NONFINITE
+        if age > self.params.sensor_timeout:
+            return STOP_STALE
+        if age < -self.params.sensor_timeout:
+            return STOP_FUTURE
+        return STOP_NONE
 
     def _step_numpy(self, q: np.ndarray, target: Target, obstacles: Obstacles, out: np.ndarray) -> None:
         """The plain implementation of the law with numpy and Pinocchio (the reference)."""
         p = self.params
+        q = np.asarray(q, dtype=float)
+        if not (np.isfinite(q).all() and np.isfinite(target.position).all() and np.isfinite(target.rotation).all()
+                and np.isfinite(target.linear_velocity).all() and np.isfinite(target.angular_velocity).all()):
+            out[:] = 0.0  # nothing can be computed from a non-finite state: a zero command, flagged
+            out[OUT_SEGMENT] = out[OUT_OBSTACLE] = -1
+            out[OUT_DISTANCE] = out[OUT_CLEARANCE] = np.inf
+            out[OUT_SIGMA_MIN] = np.nan
+            out[OUT_EE_POS:OUT_EE_POS + 3] = np.nan
+            out[OUT_EE_ROT:OUT_EE_ROT + 9] = np.nan
+            out[OUT_ERROR:OUT_ERROR + 6] = np.nan
+            out[OUT_NONFINITE] = 2 | (0 if _finite_obstacles(obstacles) else 1)
+            return
         kin = self.robot.kinematics(q)
         # CLIK term, eqs. (11) and (12).
         e = np.concatenate([target.position - kin.ee_position, orientation_error(kin.ee_rotation, target.rotation)])
@@ -326,7 +440,10 @@ class Controller:
             r = safety_radius(float(np.linalg.norm(speed_vec)), p)
             if self.avoidance:
                 a_v = activation(pair.distance, r, p.r_min)
-            if a_v > 0.0:
+            if p.law == "priority":
+                if self.avoidance:
+                    qd, a_v = self._priority(kin, J, xdot, qd, obstacles, pair, J0p, r, a_v)
+            elif a_v > 0.0:
                 qd = qd + self._perturbation(J, J0p, a_v * p.v_rep * pair.direction)
 
         out[OUT_QD_RAW:OUT_QD_RAW + 6] = qd
@@ -346,6 +463,52 @@ class Controller:
         out[OUT_NONFINITE] = nonfinite
         out[OUT_SIZE - 1] = 0.0  # spare
 
+    def _priority(self, kin: Kinematics, J: np.ndarray, task_rhs: np.ndarray, qd_task: np.ndarray,
+                  obstacles: Obstacles, pair: ClosestPair, J0p: np.ndarray, r: float, a_v: float):
+        """The priority law (:mod:`cobot_avoidance.laws`): one repulsion row per movable segment with
+        an obstacle in its region, closest pair first, the end-effector task in their null space.
+
+        Returns the command before saturation and the largest a_v among the rows (reported as the
+        activation).
+        """
+        p = self.params
+        if pair.distance >= p.r_sup:  # the closest movable pair is outside every region: CLIK alone
+            return qd_task, 0.0
+        a_pts, b_pts = kin.points[self._seg_a], kin.points[self._seg_b]
+        d, x = segment_sphere_distances(a_pts, b_pts, obstacles.positions, obstacles.radii)
+        d = d - self._link_r[:, None]
+        rows = [pair.direction @ J0p]
+        speeds = [a_v * p.v_rep]
+        h = laws.priority_blend(pair.distance, r, p.r_min)
+        order = np.argsort(d.min(axis=1))
+        for s in order:
+            if not self._movable[s] or s == pair.segment:
+                continue
+            m = int(np.argmin(d[s]))
+            if d[s, m] >= p.r_sup:  # outside any region of influence, and so are the next ones
+                break
+            point = a_pts[s] + x[s, m] * (b_pts[s] - a_pts[s])
+            Js = point_jacobian(kin, int(self._seg_joint[s]), point)
+            speed_vec = obstacles.velocities[m]
+            if p.radius_speed == "relative":
+                speed_vec = speed_vec - Js @ self.last_qd
+            rs = safety_radius(float(np.linalg.norm(speed_vec)), p)
+            a_s = activation(float(d[s, m]), rs, p.r_min)
+            if a_s <= 0.0:
+                continue
+            v = point - obstacles.positions[m]
+            n = float(np.sqrt(v @ v))
+            direction = v / n if n > DIRECTION_EPS else fallback_direction(b_pts[s] - a_pts[s])
+            rows.append(direction @ Js)
+            speeds.append(a_s * p.v_rep)
+            h = max(h, laws.priority_blend(float(d[s, m]), rs, p.r_min))
+            a_v = max(a_v, a_s)
+        if a_v <= 0.0:
+            return qd_task, 0.0
+        qd_rep, N = laws.repulsion_hierarchy(np.array(rows), np.array(speeds),
+                                             laws.mode_orientation_rows(self.mode.value, J), p.eps, p.lambda_max)
+        return laws.priority_combination(qd_task, task_rhs, J, qd_rep, N, h, p.eps, p.lambda_max), a_v
+
     def _perturbation(self, J: np.ndarray, J0p: np.ndarray, xdot0: np.ndarray) -> np.ndarray:
         """Perturbation term of mode I (eq. 11), II (eqs. 14–15) or III (eqs. 16–17).
 
@@ -362,11 +525,16 @@ class Controller:
         return damped_pinv(A, p.eps, p.lambda_max).matrix @ rhs
 
 
+def _finite_obstacles(obstacles: Obstacles) -> bool:
+    return not len(obstacles) or bool(np.isfinite(obstacles.positions).all() and np.isfinite(obstacles.velocities).all()
+                                      and np.isfinite(obstacles.radii).all())
+
+
 def _as_kernel_args(args):
     """Convert step inputs to C-contiguous float64 and check their shapes (the kernel's slow path)."""
     names = ("q", "target.position", "target.rotation", "target.linear_velocity", "target.angular_velocity",
-             "obstacles.positions", "obstacles.velocities", "obstacles.radii", "last_qd")
-    shapes = ((6,), (3,), (3, 3), (3,), (3,), None, None, None, (6,))
+             "obstacles.positions", "obstacles.velocities", "obstacles.radii")
+    shapes = ((6,), (3,), (3, 3), (3,), (3,), None, None, None)
     converted = []
     for name, shape, value in zip(names, shapes, args):
         try:

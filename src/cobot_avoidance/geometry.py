@@ -30,32 +30,36 @@ class Obstacles:
         positions: (M, 3) centres, in [m].
         velocities: (M, 3) velocities, in [m/s].
         radii: (M,) radii, in [m].
+        stamp: Time at which the data was measured, in [s] on the caller's clock, or ``None``
+            (simulation: always current). With a stamp, :meth:`Controller.step` needs ``now`` and
+            stops the arm when the data is older than ``Params.sensor_timeout``.
     """
 
     positions: np.ndarray
     velocities: np.ndarray
     radii: np.ndarray
+    stamp: float | None = None
 
     @classmethod
-    def empty(cls) -> "Obstacles":
-        return cls(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0))
+    def empty(cls, stamp: float | None = None) -> "Obstacles":
+        return cls(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), stamp)
 
     @classmethod
-    def from_arrays(cls, positions, velocities=None, radii=0.05) -> "Obstacles":
+    def from_arrays(cls, positions, velocities=None, radii=0.05, stamp: float | None = None) -> "Obstacles":
         """Build from array-likes; ``velocities`` defaults to zero, ``radii`` may be a scalar."""
         p = np.atleast_2d(np.asarray(positions, dtype=float)).reshape(-1, 3)
         v = np.zeros_like(p) if velocities is None else np.atleast_2d(np.asarray(velocities, dtype=float)).reshape(-1, 3)
         r = np.broadcast_to(np.asarray(radii, dtype=float), (p.shape[0],)).copy()
         if v.shape != p.shape:
             raise ValueError(f"velocities: shape {v.shape} does not match positions {p.shape}")
-        return cls(p, v, r)
+        return cls(p, v, r, stamp)
 
     def __len__(self) -> int:
         return self.positions.shape[0]
 
     def moved(self, dt: float) -> "Obstacles":
-        """The same obstacles after ``dt`` seconds at constant velocity."""
-        return Obstacles(self.positions + self.velocities * dt, self.velocities, self.radii)
+        """The same obstacles after ``dt`` seconds at constant velocity (a prediction: same stamp)."""
+        return Obstacles(self.positions + self.velocities * dt, self.velocities, self.radii, self.stamp)
 
 
 def segment_sphere_distances(a: np.ndarray, b: np.ndarray, centres: np.ndarray, radii: np.ndarray):
