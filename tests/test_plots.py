@@ -1,0 +1,108 @@
+"""The matplotlib figures: what each panel shows, with units on every axis."""
+
+from __future__ import annotations
+
+import io
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("matplotlib")
+
+from cobot_avoidance import plots  # noqa: E402
+from cobot_avoidance.params import Params  # noqa: E402
+from cobot_avoidance.scenarios import load_scenario  # noqa: E402
+from cobot_avoidance.simulate import simulate  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def runs():
+    """fixed-pose cut at 1.2 s (the obstacle has entered r) in modes I and III."""
+    scenario = replace(load_scenario("fixed-pose"), duration=1.2)
+    return {m: simulate(scenario, m, mesh_distance=(m == "I")) for m in ("I", "III")}
+
+
+def _constant_lines(ax, value):
+    return [ln for ln in ax.get_lines() if len(set(np.round(np.asarray(ln.get_ydata(), float), 12))) == 1
+            and np.asarray(ln.get_ydata(), float)[0] == pytest.approx(value)]
+
+
+def test_every_axis_of_the_run_figure_has_a_unit(runs):
+    fig = plots.plot_run(runs["I"])
+    axes = fig.get_axes()
+    assert len(axes) == 4
+    for ax in axes:
+        labels = [ax.get_xlabel(), ax.get_ylabel()] + ([ax.get_zlabel()] if hasattr(ax, "get_zlabel") else [])
+        for label in labels:
+            assert "[" in label and label.endswith("]"), label
+    assert {ax.get_ylabel() for ax in axes} >= {"joint rotation [rad]", "joint speed [rad/s]", "distance [m]"}
+
+
+def test_joint_panels_hold_the_six_joints_and_the_saturation(runs):
+    traj = runs["I"]
+    params = Params(qd_max=2.5)
+    fig = plots.plot_joints(traj, params)
+    ax_q, ax_qd = fig.get_axes()
+    q_lines = [ln for ln in ax_q.get_lines() if ln.get_label().startswith("θ")]
+    assert len(q_lines) == 6
+    for j, ln in enumerate(q_lines):
+        np.testing.assert_array_equal(ln.get_ydata(), traj.q[:, j])
+    assert len(_constant_lines(ax_qd, 2.5)) == 1 and len(_constant_lines(ax_qd, -2.5)) == 1
+
+
+def test_distance_panel_marks_r_min_r_and_the_avoidance_intervals(runs):
+    traj = runs["I"]
+    fig = plots.Figure()
+    ax = fig.add_subplot()
+    plots.plot_clearance(traj, ax, r_min=0.05)
+    by_label = {ln.get_label(): ln for ln in ax.get_lines()}
+    np.testing.assert_array_equal(by_label["r (safety radius)"].get_ydata(), traj.safety_radius)
+    assert len(_constant_lines(ax, 0.05)) == 1 and "r_min = 0.05 m" in by_label
+    np.testing.assert_allclose(by_label["d_o (closest pair)"].get_ydata(), traj.closest_distance)
+    active = traj.activation > 0
+    intervals = int(np.sum(np.diff(np.concatenate([[0], active.astype(int)])) == 1))
+    assert intervals >= 1
+    assert len(ax.patches) == intervals  # one shaded span per stretch of avoidance
+    start = ax.patches[0].get_x()
+    assert start == pytest.approx(traj.t[np.argmax(active)])
+
+
+def test_path_3d_has_equal_scales_and_the_obstacle_track(runs):
+    traj = runs["I"]
+    fig = plots.Figure()
+    ax = fig.add_subplot(projection="3d")
+    plots.plot_path_3d(traj, ax)
+    spans = [np.diff(lim)[0] for lim in (ax.get_xlim(), ax.get_ylim(), ax.get_zlim())]
+    assert spans == pytest.approx([spans[0]] * 3)
+    labels = [ln.get_label() for ln in ax.get_lines()]
+    assert {"end-effector", "desired", "obstacle"} <= set(labels)
+    ee = next(ln for ln in ax.get_lines() if ln.get_label() == "end-effector")
+    xs, ys, zs = ee.get_data_3d()
+    assert len(xs) == len(traj.t) + 1  # the pose after the last command included
+    assert zs[-1] == pytest.approx(traj.final_ee_pos[2])
+
+
+def test_modes_side_by_side_share_the_y_axis_of_each_row(runs):
+    fig = plots.plot_modes(runs)
+    axes = np.array(fig.get_axes()).reshape(3, 2)
+    assert [ax.get_title() for ax in axes[0]] == ["I", "III"]
+    for row in axes:
+        assert row[0].get_ylim() == row[1].get_ylim()
+
+
+def test_sweep_plots_one_panel_per_metric_with_units():
+    fig = plots.plot_sweep([1.0, 2.0, 4.0], {"L": [400, 450, 500], "clearance": [0.01, 0.03, 0.05]},
+                           xlabel="v_rep [m/s]", ylabels={"L": "path length [mm]", "clearance": "clearance [m]"})
+    a, b = fig.get_axes()
+    assert a.get_xlabel() == "v_rep [m/s]" and a.get_ylabel() == "path length [mm]"
+    np.testing.assert_array_equal(b.get_lines()[0].get_ydata(), [0.01, 0.03, 0.05])
+
+
+def test_saved_png_has_the_size_of_the_figure(runs, tmp_path):
+    from PIL import Image
+
+    path = plots.save_figure(plots.plot_run(runs["III"]), tmp_path / "run.png", dpi=50)
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    assert Image.open(io.BytesIO(data)).size == (600, 400)  # 12 x 8 in at 50 dpi
