@@ -42,7 +42,7 @@ OBSTACLE_RADIUS = 0.05  # [m]
 START_MARGIN = 0.02  # [m] beyond r_sup + fitted radius
 #: The mesh query runs only when the capsule bound is below this, in [m]; above it the bound is
 #: recorded (exact skip: the meshes lie inside the capsules).
-MESH_EXACT_BELOW = 0.05
+MESH_EXACT_BELOW = 0.01
 
 
 @dataclass(frozen=True)

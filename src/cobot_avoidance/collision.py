@@ -43,6 +43,8 @@ class MeshDistance:
         self._zero_radius = self._radii <= 0.0
         self._data = robot.model.createData()
         self._capsule_radii = link_radii(robot)
+        #: The largest fitted radius, in [m]: axis clearance minus this bounds the mesh distance.
+        self.max_link_radius = float(self._capsule_radii.max())
         self._seg_a, self._seg_b = robot.segment_endpoints
 
     def capsule_bound(self, q: np.ndarray, positions: np.ndarray) -> float:
@@ -66,7 +68,8 @@ class MeshDistance:
         d, _ = segment_sphere_distances(pts[self._seg_a], pts[self._seg_b], positions, self._radii)
         return float((d - self._capsule_radii[:, None]).min())
 
-    def distance(self, q: np.ndarray, positions: np.ndarray, exact_below: float | None = None) -> float:
+    def distance(self, q: np.ndarray, positions: np.ndarray, exact_below: float | None = None,
+                 known_bound: float | None = None) -> float:
         """Minimum signed distance, in [m], between any obstacle and any robot collision geometry.
 
         Negative means penetration. ``inf`` without obstacles.
@@ -79,11 +82,16 @@ class MeshDistance:
                 returned. The result is then exact whenever it is below ``exact_below``, and never
                 above the true distance, so a minimum over a run and its sign are exact as long as
                 the minimum is below ``exact_below``.
+            known_bound: A lower bound of the distance the caller already has, in [m] (e.g. the
+                controller's clearance minus the largest link radius); returned as is when it is
+                at or above ``exact_below``, which saves the capsule computation.
         """
         if not self.obstacle_ids:
             return float("inf")
         positions = np.asarray(positions, dtype=float)
         q = np.asarray(q, float)
+        if exact_below is not None and known_bound is not None and known_bound >= exact_below:
+            return float(known_bound)
         if exact_below is not None:
             pin.forwardKinematics(self.robot.model, self._data, q)
             bound = self._bound_from_data(positions)

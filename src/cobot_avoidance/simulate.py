@@ -110,6 +110,7 @@ def simulate(scenario: Scenario, mode: "Mode | str" = Mode.I, avoidance: bool = 
     m = len(scenario.obstacles)
     radii = np.array([o.radius for o in scenario.obstacles]) if m else np.zeros(0)
     mesh = MeshDistance(robot, radii) if (mesh_distance and m) else None
+    clearance_offset = 0.0 if params.link_radius == "capsule" else (mesh.max_link_radius if mesh else 0.0)
 
     times = np.arange(n) * dt
     p_des, v_des = task.sample(times)
@@ -136,7 +137,8 @@ def simulate(scenario: Scenario, mode: "Mode | str" = Mode.I, avoidance: bool = 
         qs[k] = q
         out[k] = res.out
         if mesh is not None:
-            mesh_d[k] = mesh.distance(q, obs_pos[k], mesh_exact_below)
+            # the step's clearance bounds the mesh distance (capsule: exactly its lower bound)
+            mesh_d[k] = mesh.distance(q, obs_pos[k], mesh_exact_below, out[k, OUT_CLEARANCE] - clearance_offset)
         q = q + out[k, OUT_QD:OUT_QD + 6] * dt  # eq. (5)
     activation = out[:, OUT_ACTIVATION].copy()
     rec = {
