@@ -83,6 +83,16 @@ def test_path_3d_has_equal_scales_and_the_obstacle_track(runs):
     assert zs[-1] == pytest.approx(traj.final_ee_pos[2])
 
 
+def test_snapshots_draw_the_chain_of_control_points_at_n_instants(runs, ur5):
+    traj = runs["I"]
+    ax = plots.plot_snapshots(traj, ur5, n=4)
+    arms = [ln for ln in ax.get_lines() if ln.get_label().startswith("t = ")]
+    assert [ln.get_label() for ln in arms] == [f"t = {t:.2f} s" for t in traj.t[[0, 400, 800, 1199]]]
+    xs, ys, zs = arms[-1].get_data_3d()
+    np.testing.assert_allclose(np.c_[xs, ys, zs], ur5.kinematics(traj.q[-1]).points)  # O ... G
+    assert ax.get_zlabel() == "z [m]"
+
+
 def test_modes_side_by_side_share_the_y_axis_of_each_row(runs):
     fig = plots.plot_modes(runs)
     axes = np.array(fig.get_axes()).reshape(3, 2)

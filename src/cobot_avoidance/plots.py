@@ -27,6 +27,7 @@ from .params import Params
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
+    from .robot import Robot
     from .simulate import Trajectory
 
 #: Colours of joints 1–6 (matplotlib's tab10), so that a joint keeps its colour across figures.
@@ -118,6 +119,52 @@ def plot_path_3d(traj: "Trajectory", ax: "Axes") -> "Axes":
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
+    ax.legend(fontsize=7, loc="upper left")
+    return ax
+
+
+def plot_snapshots(traj: "Trajectory", robot: "Robot | str" = "ur5", n: int = 6,
+                   ax: "Axes | None" = None) -> "Axes":
+    """Figs. 5–7 and 11: the arm as its chain of control points O…G at ``n`` instants from 0 to T,
+    lighter to darker with time, the obstacles as spheres of their radius at the same instants,
+    and the end-effector path; base frame, in [m] (3D axes; a new figure when ``ax`` is None)."""
+    from matplotlib import colormaps
+
+    from .robot import Robot
+
+    robot = Robot.load(robot)
+    if ax is None:
+        ax = Figure(figsize=(6.5, 5.5), layout="constrained").add_subplot(projection="3d")
+    N = len(traj.t)
+    idx = np.unique(np.linspace(0, N - 1, n).round().astype(int))
+    cmap = colormaps["viridis"]
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 13), np.linspace(0, np.pi, 7))
+    sphere = np.stack([np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v)])
+    pts_all = []
+    for i, k in enumerate(idx):
+        color = cmap(0.15 + 0.8 * i / max(1, len(idx) - 1))
+        pts = robot.kinematics(traj.q[k]).points
+        ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], color=color, marker="o", markersize=2.5, linewidth=2,
+                label=f"t = {traj.t[k]:.2f} s")
+        pts_all.append(pts)
+        for m in range(traj.obstacle_pos.shape[1]):
+            c, r = traj.obstacle_pos[k, m], traj.obstacle_radius[m]
+            ax.plot_wireframe(c[0] + r * sphere[0], c[1] + r * sphere[1], c[2] + r * sphere[2], color=color,
+                              linewidth=0.5, alpha=0.8)
+            pts_all.append(c[None, :] + r)
+            pts_all.append(c[None, :] - r)
+    ee = np.vstack([traj.ee_pos, traj.final_ee_pos[None, :]])
+    ax.plot(ee[:, 0], ee[:, 1], ee[:, 2], color="k", linewidth=0.8, label="end-effector path")
+    allp = np.vstack(pts_all + [ee])
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    half = 0.55 * float(np.max(hi - lo))
+    for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), 0.5 * (lo + hi)):
+        setter(c - half, c + half)
+    ax.set_box_aspect((1.0, 1.0, 1.0))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.set_title(_title(traj))
     ax.legend(fontsize=7, loc="upper left")
     return ax
 

@@ -608,10 +608,14 @@ def empty_scene_html(centre: Sequence[float] = (0.25, 0.0, 0.3)) -> str:
 
 def notebook_html(html: str, height: int = 480):
     """An IPython object showing a recorded page inline in a notebook (an iframe with ``srcdoc``)."""
+    import warnings
+
     from IPython.display import HTML
 
     doc = html.replace("&", "&amp;").replace('"', "&quot;")
-    return HTML(f'<iframe srcdoc="{doc}" style="width: 100%; height: {int(height)}px; border: none"></iframe>')
+    with warnings.catch_warnings():  # IPython suggests IFrame, which needs a URL; srcdoc needs none
+        warnings.simplefilter("ignore", UserWarning)
+        return HTML(f'<iframe srcdoc="{doc}" style="width: 100%; height: {int(height)}px; border: none"></iframe>')
 
 
 def _decimate(points: np.ndarray, n: int) -> np.ndarray:
