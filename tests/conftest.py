@@ -23,3 +23,14 @@ def ur5_paper() -> Robot:
 @pytest.fixture
 def q0() -> np.ndarray:
     return Q0.copy()
+
+
+# Hypothesis profiles: "default" keeps the quick run quick; "ci" is what CI loads
+# (HYPOTHESIS_PROFILE=ci). The 10 000-example property runs are separate tests marked slow.
+from hypothesis import HealthCheck, settings  # noqa: E402
+
+settings.register_profile("default", max_examples=150, deadline=None,
+                          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+settings.register_profile("ci", max_examples=300, deadline=None, derandomize=True,
+                          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+settings.load_profile(__import__("os").environ.get("HYPOTHESIS_PROFILE", "default"))

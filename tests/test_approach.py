@@ -39,6 +39,13 @@ def test_generated_approach_meets_its_specification(ur5, seed):
     d0, _ = segment_sphere_distances(kin.points[a], kin.points[b], ob.position[None, :], np.array([ob.radius]))
     assert np.all(d0[:, 0] - link_radii(ur5) > Params().r_sup)
     assert ob.position[2] >= ob.radius
+    # its straight path never touches the fixed base's capsule (no law can move the base)
+    s_ = np.linspace(0.0, sc.duration, 2000)
+    path = ob.position + s_[:, None] * ob.velocity
+    base = ur5.segments[0]
+    db, _ = segment_sphere_distances(kin.points[[base.proximal]], kin.points[[base.distal]], path,
+                                     np.full(len(s_), ob.radius))
+    assert db.min() - link_radii(ur5)[0] > -1e-3
     # the run lasts until the sphere is as far beyond the arm on the other side
     end = ob.position + ob.velocity * sc.duration
     d1, _ = segment_sphere_distances(kin.points[a], kin.points[b], end[None, :], np.array([ob.radius]))

@@ -14,7 +14,9 @@ The safety figure of issue 5. For one integer seed, :func:`approach_scenario` dr
 * one sphere of radius 0.05 m moving at that speed along that direction through the target point,
   starting where its surface is ``r_sup`` + 2 cm beyond every fitted capsule (so outside the
   region of influence of both presets) and running until it is as far beyond them on the other
-  side. Starts below the floor are redrawn.
+  side. Starts below the floor are redrawn, and so are paths that cross the fixed base's capsule
+  (segment O–A): no law can move the base out of the way, so such a throw measures nothing about
+  the controller (it happens for targets on B–C near the shoulder, thrown from below).
 
 :func:`run_approach` simulates one scenario and reports the minimum distance to the UR5's
 collision meshes and the link where it happened.
@@ -152,6 +154,17 @@ def _clear_of_all(points: np.ndarray, robot: Robot, centre: np.ndarray, need: np
     return bool(np.all(d[:, 0] > need))
 
 
+def _crosses_base(points: np.ndarray, robot: Robot, start: np.ndarray, u: np.ndarray, length: float,
+                  base_radius: float) -> bool:
+    """Whether the sphere's straight path (sampled every 5 mm) touches the base's fitted capsule."""
+    base = robot.segments[0]
+    s = np.linspace(0.0, length, max(2, int(np.ceil(length / 0.005)) + 1))
+    path = start + s[:, None] * u
+    d, _ = segment_sphere_distances(points[[base.proximal]], points[[base.distal]], path,
+                                    np.full(len(s), OBSTACLE_RADIUS))
+    return bool(d.min() - base_radius <= 0.0)
+
+
 def approach_scenario(seed: int, speeds: tuple[float, float] = (0.1, 0.5), robot: Robot | None = None,
                       params: Params | None = None, dt: float = 1e-3) -> Approach:
     """Draw the approach scenario of ``seed`` (see the module docstring).
@@ -186,6 +199,8 @@ def approach_scenario(seed: int, speeds: tuple[float, float] = (0.1, 0.5), robot
             s1 += step
         start = target - s0 * u
         if start[2] < OBSTACLE_RADIUS:  # a hand does not come from under the floor: draw again
+            continue
+        if _crosses_base(kin.points, robot, start, u, s0 + s1, radii[0]):
             continue
         duration = max(dt, round((s0 + s1) / speed / dt) * dt)
         ob = ObstacleSpec(start, speed * u, OBSTACLE_RADIUS)

@@ -282,6 +282,9 @@ class Controller:
                         if self.backend == "kernel" else None)
         self._last = np.zeros(OUT_SIZE)  # the previous result vector (its q̇ feeds the relative ramp)
         self._stopped, self._stop_stamp = STOP_NONE, None
+        #: Repulsive term q̇_rep of the last step, in [rad/s] (numpy backend only; ``None`` with the
+        #: kernel, where it equals q̇_unsaturated − J*(ẋ_e + K e)).
+        self.last_repulsion: np.ndarray | None = None
 
     @property
     def last_qd(self) -> np.ndarray:
@@ -329,6 +332,7 @@ class Controller:
         if fault == STOP_NONE and self.backend == "numpy" and not _finite_obstacles(obstacles):
             fault = STOP_NONFINITE
         out = np.empty(OUT_SIZE)
+        stamp = getattr(obstacles, "stamp", None)
         if fault == STOP_NONFINITE and self.backend == "numpy":
             obstacles = Obstacles.empty()  # judged already; keep NaN out of the linear algebra
         if self._kernel_step is not None:
@@ -351,11 +355,9 @@ class Controller:
         elif flags & 1:
             fault = STOP_NONFINITE
         if fault != STOP_NONE:
-            stamp = obstacles.stamp
             self._stopped = fault
             self._stop_stamp = float(stamp) if stamp is not None and np.isfinite(stamp) else None
         elif self._stopped != STOP_NONE:
-            stamp = obstacles.stamp
             if stamp is not None and self._stop_stamp is not None and not stamp > self._stop_stamp:
                 fault = self._stopped  # no fresh sample since the fault yet
             else:
@@ -403,6 +405,7 @@ class Controller:
             out[OUT_ERROR:OUT_ERROR + 6] = np.nan
             out[OUT_NONFINITE] = 2 | (0 if _finite_obstacles(obstacles) else 1)
             return
+        self.last_repulsion = np.zeros(6)
         kin = self.robot.kinematics(q)
         # CLIK term, eqs. (11) and (12).
         e = np.concatenate([target.position - kin.ee_position, orientation_error(kin.ee_rotation, target.rotation)])
@@ -444,7 +447,8 @@ class Controller:
                 if self.avoidance:
                     qd, a_v = self._priority(kin, J, xdot, qd, obstacles, pair, J0p, r, a_v)
             elif a_v > 0.0:
-                qd = qd + self._perturbation(J, J0p, a_v * p.v_rep * pair.direction)
+                self.last_repulsion = self._perturbation(J, J0p, a_v * p.v_rep * pair.direction)
+                qd = qd + self.last_repulsion
 
         out[OUT_QD_RAW:OUT_QD_RAW + 6] = qd
         if not np.isfinite(qd).all():  # never send a non-finite command
@@ -507,6 +511,7 @@ class Controller:
             return qd_task, 0.0
         qd_rep, N = laws.repulsion_hierarchy(np.array(rows), np.array(speeds),
                                              laws.mode_orientation_rows(self.mode.value, J), p.eps, p.lambda_max)
+        self.last_repulsion = qd_rep
         return laws.priority_combination(qd_task, task_rhs, J, qd_rep, N, h, p.eps, p.lambda_max), a_v
 
     def _perturbation(self, J: np.ndarray, J0p: np.ndarray, xdot0: np.ndarray) -> np.ndarray:

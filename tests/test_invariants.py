@@ -1,0 +1,198 @@
+"""Controller invariants for any input (issue 5), property-based with hypothesis.
+
+For random joint configurations (the UR5's wrist θ₅ = 0, elbow θ₃ = 0 and shoulder singularities,
+values far outside ±2π), random obstacle sets (0 to 1 000 spheres, an obstacle exactly on a link
+axis, inside a link, coincident obstacles, zero radius), random tasks, both presets and every mode:
+
+* the command is finite;
+* each |q̇ᵢ| ≤ θ̇max;
+* the repulsive term never moves P_r towards the obstacle to first order: d̂_o · J_0p q̇_rep ≥ 0.
+
+``test_step_invariants`` runs the profile's examples (tests/conftest.py: 150 by default);
+``test_step_invariants_10k`` runs 10 000 and is marked slow.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cobot_avoidance import Controller, Obstacles, Params, Target
+from cobot_avoidance.inverse import damped_pinv
+from cobot_avoidance.link_radii import link_radii
+from cobot_avoidance.robot import Robot, point_jacobian
+
+ROBOT = Robot.load("ur5")
+RADII = link_radii(ROBOT)
+STATUSES = {"ok", "avoiding", "saturated", "singular-damped", "protective-stop"}
+
+
+def _shoulder_singularity() -> np.ndarray:
+    """A configuration with the wrist on the shoulder's singular surface (σ_min < 1e-6), found
+    by bisection on θ₂ of the sign of the wrist's distance to the base axis plane."""
+    def sig(t2):
+        q = np.array([0.0, t2, 1.0, -0.5, 1.0, 0.0])
+        return float(np.linalg.svd(ROBOT.kinematics(q).ee_jacobian, compute_uv=False)[-1]), q
+
+    grid = np.linspace(-np.pi, 0.0, 721)
+    s = [sig(t)[0] for t in grid]
+    k = int(np.argmin(s))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    for _ in range(80):  # golden-section on σ_min (unimodal near its zero)
+        m1, m2 = lo + 0.382 * (hi - lo), lo + 0.618 * (hi - lo)
+        if sig(m1)[0] < sig(m2)[0]:
+            hi = m2
+        else:
+            lo = m1
+    val, q = sig(0.5 * (lo + hi))
+    assert val < 1e-6, val
+    return q
+
+
+SHOULDER_Q = _shoulder_singularity()
+CONTROLLERS: dict = {}
+
+
+def controller(preset: str, mode: str, saturation: str, radius_speed: str) -> Controller:
+    key = (preset, mode, saturation, radius_speed)
+    if key not in CONTROLLERS:
+        CONTROLLERS[key] = Controller(ROBOT, Params.preset(preset, saturation=saturation, radius_speed=radius_speed),
+                                      mode)
+    c = CONTROLLERS[key]
+    c.reset()
+    return c
+
+
+angle = st.floats(-2 * np.pi, 2 * np.pi, allow_nan=False)
+
+
+@st.composite
+def configurations(draw):
+    kind = draw(st.sampled_from(["random", "far", "wrist", "elbow", "shoulder", "straight-up"]))
+    if kind == "far":
+        return np.array(draw(st.lists(st.floats(-1e3, 1e3, allow_nan=False), min_size=6, max_size=6)))
+    if kind == "shoulder":
+        q = SHOULDER_Q.copy()
+        q[0], q[5] = draw(angle), draw(angle)  # base and tool rotations keep the singularity
+        return q
+    if kind == "straight-up":
+        return np.array([draw(angle), -np.pi / 2, 0.0, -np.pi / 2, 0.0, draw(angle)])
+    q = np.array(draw(st.lists(angle, min_size=6, max_size=6)))
+    if kind == "wrist":
+        q[4] = draw(st.sampled_from([0.0, np.pi, -np.pi]))
+    elif kind == "elbow":
+        q[2] = draw(st.sampled_from([0.0, np.pi]))
+    return q
+
+
+@st.composite
+def obstacle_sets(draw, q):
+    n = draw(st.one_of(st.integers(0, 4), st.integers(5, 60), st.just(1000)))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    kin = ROBOT.kinematics(q)
+    centre = kin.points.mean(axis=0)
+    pos = centre + rng.uniform(-0.8, 0.8, (n, 3))
+    vel = rng.normal(0.0, 0.5, (n, 3)) * (rng.random((n, 1)) < 0.6)
+    rad = rng.uniform(0.0, 0.12, n) * (rng.random(n) < 0.9)  # a tenth of them with zero radius
+    specials = draw(st.lists(st.sampled_from(["on-axis", "inside", "coincident", "zero-radius", "at-point"]),
+                             max_size=4))
+    a, b = ROBOT.segment_endpoints
+    extra_p, extra_v, extra_r = [], [], []
+    for kind in specials:
+        s = int(rng.integers(0, 8))
+        x = float(rng.uniform())
+        on = kin.points[a[s]] + x * (kin.points[b[s]] - kin.points[a[s]])
+        if kind == "on-axis":
+            p = on
+        elif kind == "at-point":
+            p = kin.points[int(rng.integers(0, 9))].copy()
+        elif kind == "inside":
+            off = rng.normal(size=3)
+            p = on + off / np.linalg.norm(off) * rng.uniform(0.0, RADII[s])
+        elif kind == "coincident" and (n or extra_p):
+            p = (pos[0] if n else extra_p[0]).copy()
+        else:
+            p = on + rng.normal(0.0, 0.05, 3)
+        extra_p.append(p)
+        extra_v.append(rng.normal(0.0, 0.5, 3))
+        extra_r.append(0.0 if kind == "zero-radius" else float(rng.uniform(0.0, 0.1)))
+    if extra_p:
+        pos = np.vstack([pos, extra_p])
+        vel = np.vstack([vel, extra_v])
+        rad = np.concatenate([rad, extra_r])
+        if "coincident" in specials and len(pos) > 1:  # and a full duplicate of one obstacle
+            pos, vel, rad = np.vstack([pos, pos[-1]]), np.vstack([vel, vel[-1]]), np.append(rad, rad[-1])
+    return Obstacles(pos, vel, rad)
+
+
+@st.composite
+def cases(draw):
+    q = draw(configurations())
+    obstacles = draw(obstacle_sets(q))
+    pose = ROBOT.ee_pose(q)
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    dp = rng.normal(0.0, 0.1, 3) * draw(st.booleans())
+    R = pose.rotation @ pin.exp3(rng.normal(0.0, 0.5, 3) * draw(st.booleans()))
+    v = rng.normal(0.0, 0.3, 3) * draw(st.booleans())
+    w = rng.normal(0.0, 0.5, 3) * draw(st.booleans())
+    target = Target(pose.translation + dp, R, v, w)
+    params = (draw(st.sampled_from(["paper", "safe"])), draw(st.sampled_from(["I", "II", "III"])),
+              draw(st.sampled_from(["clip", "scale"])), draw(st.sampled_from(["obstacle", "relative"])))
+    last = rng.uniform(-np.pi, np.pi, 6)
+    return q, target, obstacles, params, last
+
+
+def check_invariants(case) -> None:
+    q, target, obstacles, (preset, mode, saturation, radius_speed), last = case
+    ctrl = controller(preset, mode, saturation, radius_speed)
+    ctrl.last_qd = last
+    res = ctrl.step(q, target, obstacles)
+    p = ctrl.params
+    assert np.isfinite(res.qd).all()
+    assert np.max(np.abs(res.qd)) <= p.qd_max
+    assert res.status in STATUSES and res.status != "protective-stop"  # all inputs here are valid
+    if res.activation > 0.0:
+        kin = ROBOT.kinematics(q)
+        pair = res.pair
+        J0p = point_jacobian(kin, ROBOT.segments[pair.segment].joint, pair.point)
+        rep = ctrl.last_repulsion
+        if rep is None:  # the compiled kernel: q̇_rep = q̇_unsaturated − J*(ẋ_e + K e)
+            rhs = np.concatenate([target.linear_velocity, target.angular_velocity]) + p.k_e * res.error
+            rep = res.qd_unsaturated - damped_pinv(kin.ee_jacobian, p.eps, p.lambda_max).matrix @ rhs
+        normal_speed = float(pair.direction @ (J0p @ rep))
+        scale = 1.0 + np.linalg.norm(J0p) * np.linalg.norm(rep)
+        assert normal_speed >= -1e-9 * scale, (normal_speed, pair)
+
+
+@given(cases())
+def test_step_invariants(case):
+    check_invariants(case)
+
+
+@pytest.mark.slow
+@settings(max_examples=10_000, deadline=None)
+@given(cases())
+def test_step_invariants_10k(case):
+    check_invariants(case)
+
+
+def test_shoulder_singularity_is_one():
+    s = np.linalg.svd(ROBOT.kinematics(SHOULDER_Q).ee_jacobian, compute_uv=False)
+    assert s[-1] < 1e-6 and s[-2] > 1e-3  # rank 5: a single singular direction
+    assert abs(SHOULDER_Q[2]) > 0.5 and abs(SHOULDER_Q[4]) > 0.5  # neither elbow nor wrist
+
+
+@pytest.mark.parametrize("preset", ["paper", "safe"])
+@pytest.mark.parametrize("mode", ["I", "II", "III"])
+def test_obstacle_centre_exactly_on_the_axis_is_pushed_off(preset, mode, q0):
+    """No direction from the geometry: the fallback perpendicular still gives a finite push away."""
+    kin = ROBOT.kinematics(q0)
+    mid = 0.5 * (kin.points[4] + kin.points[5])  # forearm C1-D
+    ctrl = Controller(ROBOT, Params.preset(preset), mode)
+    pose = ROBOT.ee_pose(q0)
+    res = ctrl.step(q0, Target.hold(pose.translation, pose.rotation), Obstacles.from_arrays(mid, None, 0.0))
+    assert res.status == "avoiding" and np.isfinite(res.qd).all() and np.abs(res.qd).max() > 0.1
+    assert np.linalg.norm(res.pair.direction) == pytest.approx(1.0)
