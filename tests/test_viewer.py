@@ -123,6 +123,19 @@ def test_arrow_is_hidden_when_no_segment_is_pushed(short_run, ur5):
     assert sink.shown["cobot/repulsion"] is True
 
 
+def test_without_obstacles_the_capsules_are_hidden_and_the_page_still_records(ur5):
+    from cobot_avoidance.scenarios import scenario_from_dict
+
+    q0 = [0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0]
+    traj = simulate(scenario_from_dict({"name": "alone", "robot": "ur5", "duration": 0.1, "dt": 0.001, "q0": q0}), "I")
+    frame = viewer.frame_at(traj, ur5, 0)
+    assert frame.radius == 0.0 and frame.obstacles.shape == (0, 3) and frame.repulsion is None
+    sink = _Capture()
+    viewer.CobotScene(viewer.Recording().visualizer(), ur5, traj.obstacle_radius).show(frame, sink)
+    assert not any(flag for path, flag in sink.shown.items() if "/capsules/" in path)
+    assert "MeshCat.Viewer" in viewer.record_html(traj, None, ur5)
+
+
 def test_stl_normals_are_recomputed_from_the_vertices():
     tri = [0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0]  # zero normal, then a triangle in the xy plane
     data = b"x" * 80 + struct.pack("<I", 1) + struct.pack("<12f", *tri) + b"\0\0"
