@@ -144,3 +144,20 @@ def test_linear_path_other_modes_reach_the_goal_without_collision(mode):
     _, m = run("linear-path", mode)
     assert not m.collided
     assert m.final_position_error_mm < 1.0
+
+
+def test_recorded_pair_matches_the_closest_pair_recomputed_from_q():
+    from cobot_avoidance import Robot
+    from cobot_avoidance.geometry import closest_pair
+
+    traj, _ = run("linear-path", "I")
+    sc = load_scenario("linear-path")
+    robot = Robot.load("ur5")
+    seg_a, seg_b = robot.segment_endpoints
+    for k in (0, 1600, 2800, 3300, 4999):
+        kin = robot.kinematics(traj.q[k])
+        pr = closest_pair(kin.points, seg_a, seg_b, robot.segment_joints > 0, sc.obstacles_at(traj.t[k]))
+        assert traj.pair_obstacle[k] == pr.obstacle
+        np.testing.assert_allclose(traj.pair_point[k], pr.point, atol=1e-9)
+        np.testing.assert_allclose(traj.pair_direction[k], pr.direction, atol=1e-9)
+        assert traj.closest_distance[k] == pytest.approx(pr.distance, abs=1e-9)

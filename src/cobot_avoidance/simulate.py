@@ -11,8 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .collision import MeshDistance
-from .controller import (OUT_ACTIVATION, OUT_CLEARANCE, OUT_DISTANCE, OUT_EE_POS, OUT_EE_ROT, OUT_QD, OUT_RADIUS,
-                         OUT_SATURATED, OUT_SEGMENT, OUT_SIZE, Controller, Mode, Target)
+from .controller import (OUT_ACTIVATION, OUT_CLEARANCE, OUT_DIRECTION, OUT_DISTANCE, OUT_EE_POS, OUT_EE_ROT,
+                         OUT_OBSTACLE, OUT_POINT, OUT_QD, OUT_RADIUS, OUT_SATURATED, OUT_SEGMENT, OUT_SIZE, Controller,
+                         Mode, Target)
 from .geometry import Obstacles
 from .params import Params
 from .robot import Robot
@@ -44,6 +45,9 @@ class Trajectory:
         closest_distance: (N,) d_o of the pair at minimum distance, in [m].
         active_link: (N,) segment index 0–7 receiving the repulsion, −1 when none.
         clearance: (N,) minimum d_o over all segments (base included) and obstacles, in [m].
+        pair_obstacle: (N,) index of the obstacle in the pair at minimum distance, −1 without one.
+        pair_point: (N, 3) P_r of that pair, in [m] (zero without a pair).
+        pair_direction: (N, 3) d̂_o of that pair, unit, from the obstacle towards P_r.
         mesh_distance: (N,) signed distance obstacles – collision meshes, in [m].
         saturated: (N,) whether saturation acted.
         cycle_time: (N,) wall time of the controller step alone, in [s].
@@ -70,6 +74,9 @@ class Trajectory:
     closest_distance: np.ndarray
     active_link: np.ndarray
     clearance: np.ndarray
+    pair_obstacle: np.ndarray
+    pair_point: np.ndarray
+    pair_direction: np.ndarray
     mesh_distance: np.ndarray
     saturated: np.ndarray
     cycle_time: np.ndarray
@@ -148,6 +155,9 @@ def simulate(scenario: Scenario, mode: "Mode | str" = Mode.I, avoidance: bool = 
         "closest_distance": out[:, OUT_DISTANCE].copy(),
         "active_link": np.where(activation > 0.0, out[:, OUT_SEGMENT], -1).astype(np.int64),
         "clearance": out[:, OUT_CLEARANCE].copy(), "mesh_distance": mesh_d,
+        "pair_obstacle": out[:, OUT_OBSTACLE].astype(np.int64),
+        "pair_point": out[:, OUT_POINT:OUT_POINT + 3].copy(),
+        "pair_direction": out[:, OUT_DIRECTION:OUT_DIRECTION + 3].copy(),
         "saturated": out[:, OUT_SATURATED] > 0.0, "cycle_time": cycle,
     }
     final = robot.ee_pose(q)
