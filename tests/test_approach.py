@@ -79,3 +79,25 @@ def test_summary_counts_collisions_and_names_the_worst(ur5):
     s = summarize(rows)[("I", True)]
     assert (s["runs"], s["collisions"], s["rate"], s["worst_seed"]) == (4, 2, 0.5, 3)
     assert s["worst_distance_m"] == -0.03 and s["hit_links"] == ["forearm_link_0"]
+
+
+#: The safety figure's batch: seeds 0..199 at 0.1-0.5 m/s (see `cobot-avoid approach`).
+BATCH_SEEDS = range(200)
+
+
+@pytest.fixture(scope="module")
+def safe_batch(ur5):
+    from cobot_avoidance.approach import run_batch
+
+    return run_batch(BATCH_SEEDS, (0.1, 0.5), ("I", "II", "III"), Params.preset("safe"), baseline=True, robot=ur5)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["I", "II", "III"])
+def test_safe_preset_collides_in_at_most_1_percent_and_10x_less_than_without_avoidance(safe_batch, mode):
+    s = summarize(safe_batch)
+    without = s[("-", False)]
+    with_ = s[(mode, True)]
+    assert without["runs"] == with_["runs"] == len(BATCH_SEEDS)
+    assert with_["collisions"] <= 0.01 * with_["runs"], with_
+    assert 10 * with_["collisions"] <= without["collisions"], (with_, without)

@@ -110,7 +110,7 @@ def test_paper_preset_is_the_default():
 def test_safe_preset_keeps_the_paper_numbers_and_changes_what_they_are_measured_from():
     s = Params.preset("safe")
     assert (s.r_inf, s.r_sup, s.r_min, s.v_rep, s.k_e) == (0.09, 0.15, 0.05, 4.0, 20.0)
-    assert s.link_radius == "capsule" and s.law == "priority"
+    assert s.link_radius == "capsule" and s.law == "priority" and s.saturation == "scale"
     assert Params.preset("safe", r_sup=0.2).r_sup == 0.2
 
 

@@ -55,7 +55,58 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--plot", type=Path, metavar="PATH.png", help="write joints, speeds, distances and 3D path as a figure")
     table = sub.add_parser("table", help="run both scenarios in the three modes; print Tables 3 and 4 beside the paper's")
     table.add_argument("--json", type=Path, help="write all metrics as a JSON list")
+    study = sub.add_parser("approach", help="randomized approaches (issue 5): collision rates with and without avoidance")
+    study.add_argument("--seeds", default="0:200", help="seeds first:last, last excluded (default 0:200)")
+    study.add_argument("--speed", default="0.1:0.5", help="obstacle speed range low:high in m/s (default 0.1:0.5)")
+    study.add_argument("--preset", default="paper", help="parameter preset: paper (default) or safe")
+    study.add_argument("--modes", default="I,II,III", help="comma-separated modes (default I,II,III)")
+    study.add_argument("--no-baseline", action="store_true", help="skip the runs without avoidance")
+    study.add_argument("--json", type=Path, help="write every run as a JSON list")
     return parser
+
+
+def _range(text: str, name: str, kind, allowed: str):
+    parts = str(text).split(":")
+    try:
+        lo, hi = (kind(x) for x in parts) if len(parts) == 2 else (None, None)
+    except ValueError:
+        lo = hi = None
+    if lo is None or not (lo <= hi if kind is float else lo < hi) or (kind is float and not 0.0 < lo <= hi <= 10.0) \
+            or (kind is int and lo < 0):
+        raise InputError(name, f"bad range {text!r}", allowed)
+    return lo, hi
+
+
+def _cmd_approach(args) -> int:
+    from dataclasses import asdict
+
+    from .approach import run_batch, summarize
+    from .controller import Mode
+    from .params import Params
+    from .report import format_table
+
+    first, last = _range(args.seeds, "--seeds", int, "first:last integers, 0 <= first < last")
+    speeds = _range(args.speed, "--speed", float, "low:high in m/s, 0 < low <= high <= 10")
+    modes = [Mode.parse(m.strip()).value for m in args.modes.split(",") if m.strip()]
+    if not modes:
+        raise InputError("--modes", "is empty", "e.g. I,II,III")
+    params = Params.preset(args.preset)
+    results = run_batch(range(first, last), speeds, modes, params, baseline=not args.no_baseline)
+    rows = []
+    for (mode, avoid), s in sorted(summarize(results).items(), key=lambda kv: (kv[0][1], kv[0][0])):
+        rows.append((mode, avoid, s["runs"], s["collisions"], 100.0 * s["rate"], s["worst_seed"],
+                     100.0 * s["worst_distance_m"], s["worst_link"], " ".join(s["hit_links"]) or "-"))
+    print(f"approaches: seeds {first}:{last}, speed {speeds[0]:g}-{speeds[1]:g} m/s, preset {args.preset}")
+    print(format_table(("mode", "avoid", "runs", "collisions", "rate [%]", "worst seed", "worst [cm]", "worst link",
+                        "links hit"), rows))
+    hits = [r for r in results if r.collided and r.avoidance]
+    for r in sorted(hits, key=lambda r: r.min_mesh_distance_m):
+        print(f"  hit with avoidance: seed {r.seed} mode {r.mode} speed {r.speed:.3f} m/s aimed at segment "
+              f"{r.segment} -> {r.hit_link} by {-100.0 * r.min_mesh_distance_m:.2f} cm at t = {r.time_s:.3f} s")
+    if args.json:
+        args.json.write_text(json.dumps([{k: _json_value(v) for k, v in asdict(r).items()} for r in results],
+                                        indent=1) + "\n")
+    return EXIT_OK
 
 
 def _json_value(v):
@@ -143,6 +194,8 @@ def main(argv: list[str] | None = None) -> int:
         args = _build_parser().parse_args(argv)
         if args.command == "run":
             return _cmd_run(args)
+        if args.command == "approach":
+            return _cmd_approach(args)
         return _cmd_table(args)
     except InputError as err:
         print("error: " + " ".join(str(err).split()), file=sys.stderr)  # always one line

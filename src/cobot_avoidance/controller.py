@@ -8,6 +8,7 @@ relative-speed radius ramp and reported back in the result).
 from __future__ import annotations
 
 import enum
+from dataclasses import replace
 
 import numpy as np
 
@@ -277,9 +278,16 @@ class Controller:
         if backend == "kernel" and kernel is None:
             raise InputError("backend", f"the compiled kernel cannot run this controller: {why}", "backend='numpy' or 'auto'")
         self.backend = "kernel" if (kernel is not None and backend != "numpy") else "numpy"
-        self._kernel_step = kernel.step if self.backend == "kernel" else None
+        # The priority law equals CLIK alone while no movable capsule has an obstacle within r_sup:
+        # with backend "auto", the kernel (paper law, a_v = 0 there) runs those steps and numpy the rest.
+        self._hybrid = False
+        if self.backend == "numpy" and backend == "auto" and p.law == "priority":
+            kernel, _ = _kernel_for(self.robot, replace(p, law="paper"))
+            if kernel is not None:
+                self.backend, self._hybrid = "kernel+numpy", True
+        self._kernel_step = kernel.step if self.backend != "numpy" else None
         self._consts = (np.concatenate([_chain_array(self.robot), self._prm, self._link_r])
-                        if self.backend == "kernel" else None)
+                        if self.backend != "numpy" else None)
         self._last = np.zeros(OUT_SIZE)  # the previous result vector (its q̇ feeds the relative ramp)
         self._stopped, self._stop_stamp = STOP_NONE, None
         #: Repulsive term q̇_rep of the last step, in [rad/s] (numpy backend only; ``None`` with the
@@ -329,11 +337,11 @@ class Controller:
         as a stop, for that step only.
         """
         fault = self._sensor_fault(obstacles, now)
-        if fault == STOP_NONE and self.backend == "numpy" and not _finite_obstacles(obstacles):
+        if fault == STOP_NONE and self._kernel_step is None and not _finite_obstacles(obstacles):
             fault = STOP_NONFINITE
         out = np.empty(OUT_SIZE)
         stamp = getattr(obstacles, "stamp", None)
-        if fault == STOP_NONFINITE and self.backend == "numpy":
+        if fault == STOP_NONFINITE and self._kernel_step is None:
             obstacles = Obstacles.empty()  # judged already; keep NaN out of the linear algebra
         if self._kernel_step is not None:
             mode, avoid, relative, scale = self._flags
@@ -346,6 +354,11 @@ class Controller:
                                         target.angular_velocity, obstacles.positions, obstacles.velocities,
                                         obstacles.radii))
                 self._kernel_step(self._consts, *args, self._last, out, mode, avoid, relative, scale)
+            self.last_repulsion = None
+            if self._hybrid:
+                self.last_repulsion = np.zeros(6)
+                if avoid and out[OUT_DISTANCE] < self.params.r_sup and not int(out[OUT_NONFINITE]) and fault == STOP_NONE:
+                    self._step_numpy(q, target, obstacles, out)
         else:
             self._step_numpy(q, target, obstacles, out)
         flags = int(out[OUT_NONFINITE])

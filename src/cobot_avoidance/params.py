@@ -11,7 +11,10 @@ Presets (:meth:`Params.preset`, TOML ``[params] preset = "safe"``):
   measured from each link's *axis* segment, and the perturbation is added to CLIK, eq. (11);
 * ``"safe"``: d_o and the radii are measured from the surface of each link's capsule fitted to
   the robot's collision meshes (``link_radius = "capsule"``, :mod:`cobot_avoidance.link_radii`),
-  and the law is ``SAFE_LAW`` (see :data:`PRESETS`).
+  the repulsion has priority over the end-effector task (``law = "priority"``,
+  :mod:`cobot_avoidance.laws`) and saturation scales the whole command (``saturation = "scale"``),
+  which keeps the repulsion's direction where per-joint clipping bends it. The numbers r_inf, r_sup,
+  r_min, v_rep, k_e are the paper's.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ LAWS = ("paper", "priority")
 #: Named parameter sets; a preset is the defaults with these fields replaced.
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
-    "safe": {"link_radius": "capsule", "law": "priority"},
+    "safe": {"link_radius": "capsule", "law": "priority", "saturation": "scale"},
 }
 
 #: Allowed range of each real field: (lower, lower is strict, upper), in the field's SI unit.
