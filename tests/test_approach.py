@@ -89,7 +89,11 @@ BATCH_SEEDS = range(200)
 def safe_batch(ur5):
     from cobot_avoidance.approach import run_batch
 
-    return run_batch(BATCH_SEEDS, (0.1, 0.5), ("I", "II", "III"), Params.preset("safe"), baseline=True, robot=ur5)
+    from cobot_avoidance.approach import study_report
+
+    results = run_batch(BATCH_SEEDS, (0.1, 0.5), ("I", "II", "III"), Params.preset("safe"), baseline=True, robot=ur5)
+    print("\nsafe preset, seeds 0:200, 0.1-0.5 m/s\n" + study_report(results))  # shown with -s
+    return results
 
 
 @pytest.mark.slow
@@ -101,3 +105,27 @@ def test_safe_preset_collides_in_at_most_1_percent_and_10x_less_than_without_avo
     assert without["runs"] == with_["runs"] == len(BATCH_SEEDS)
     assert with_["collisions"] <= 0.01 * with_["runs"], with_
     assert 10 * with_["collisions"] <= without["collisions"], (with_, without)
+
+
+def test_cli_approach_prints_the_study_and_writes_json(tmp_path, capsys):
+    import json
+
+    from cobot_avoidance.cli import main
+
+    out = tmp_path / "study.json"
+    assert main(["approach", "--seeds", "3:5", "--modes", "I", "--speed", "0.3:0.5", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "seeds 3:5" in text and "collisions" in text
+    rows = json.loads(out.read_text())
+    assert len(rows) == 4 and {r["mode"] for r in rows} == {"-", "I"}
+    assert all(r["collided"] for r in rows if r["mode"] == "-")
+
+
+@pytest.mark.parametrize("args, field", [(["--seeds", "5:2"], "--seeds"), (["--speed", "0.5"], "--speed"),
+                                         (["--modes", "IV"], "mode"), (["--preset", "unsafe"], "preset")])
+def test_cli_approach_rejects_bad_arguments(args, field, capfd):
+    from cobot_avoidance.cli import main
+
+    assert main(["approach", *args]) == 2
+    err = capfd.readouterr().err
+    assert err.startswith(f"error: {field}: ") and len(err.splitlines()) == 1

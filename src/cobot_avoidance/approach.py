@@ -257,3 +257,20 @@ def summarize(results: list[ApproachResult]) -> dict[tuple[str, bool], dict]:
                     "worst_link": worst.hit_link, "worst_speed": worst.speed,
                     "hit_links": sorted({r.hit_link for r in hits})}
     return out
+
+
+def study_report(results: list[ApproachResult]) -> str:
+    """The summary table per (mode, avoidance) and one line per collision with avoidance, worst first."""
+    from .report import format_table
+
+    rows = []
+    for (mode, avoid), s in sorted(summarize(results).items(), key=lambda kv: (kv[0][1], kv[0][0])):
+        rows.append((mode, avoid, s["runs"], s["collisions"], 100.0 * s["rate"], s["worst_seed"],
+                     100.0 * s["worst_distance_m"], s["worst_link"], " ".join(s["hit_links"]) or "-"))
+    lines = [format_table(("mode", "avoid", "runs", "collisions", "rate [%]", "worst seed", "worst [cm]",
+                           "worst link", "links hit"), rows)]
+    hits = [r for r in results if r.collided and r.avoidance]
+    for r in sorted(hits, key=lambda r: r.min_mesh_distance_m):
+        lines.append(f"  hit with avoidance: seed {r.seed} mode {r.mode} speed {r.speed:.3f} m/s aimed at segment "
+                     f"{r.segment} -> {r.hit_link} by {-100.0 * r.min_mesh_distance_m:.2f} cm at t = {r.time_s:.3f} s")
+    return "\n".join(lines)

@@ -80,10 +80,9 @@ def _range(text: str, name: str, kind, allowed: str):
 def _cmd_approach(args) -> int:
     from dataclasses import asdict
 
-    from .approach import run_batch, summarize
+    from .approach import run_batch, study_report
     from .controller import Mode
     from .params import Params
-    from .report import format_table
 
     first, last = _range(args.seeds, "--seeds", int, "first:last integers, 0 <= first < last")
     speeds = _range(args.speed, "--speed", float, "low:high in m/s, 0 < low <= high <= 10")
@@ -92,17 +91,8 @@ def _cmd_approach(args) -> int:
         raise InputError("--modes", "is empty", "e.g. I,II,III")
     params = Params.preset(args.preset)
     results = run_batch(range(first, last), speeds, modes, params, baseline=not args.no_baseline)
-    rows = []
-    for (mode, avoid), s in sorted(summarize(results).items(), key=lambda kv: (kv[0][1], kv[0][0])):
-        rows.append((mode, avoid, s["runs"], s["collisions"], 100.0 * s["rate"], s["worst_seed"],
-                     100.0 * s["worst_distance_m"], s["worst_link"], " ".join(s["hit_links"]) or "-"))
     print(f"approaches: seeds {first}:{last}, speed {speeds[0]:g}-{speeds[1]:g} m/s, preset {args.preset}")
-    print(format_table(("mode", "avoid", "runs", "collisions", "rate [%]", "worst seed", "worst [cm]", "worst link",
-                        "links hit"), rows))
-    hits = [r for r in results if r.collided and r.avoidance]
-    for r in sorted(hits, key=lambda r: r.min_mesh_distance_m):
-        print(f"  hit with avoidance: seed {r.seed} mode {r.mode} speed {r.speed:.3f} m/s aimed at segment "
-              f"{r.segment} -> {r.hit_link} by {-100.0 * r.min_mesh_distance_m:.2f} cm at t = {r.time_s:.3f} s")
+    print(study_report(results))
     if args.json:
         args.json.write_text(json.dumps([{k: _json_value(v) for k, v in asdict(r).items()} for r in results],
                                         indent=1) + "\n")
