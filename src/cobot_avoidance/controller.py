@@ -12,8 +12,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from .errors import InputError, suggest
 from . import laws
+from .errors import InputError, suggest
 from .geometry import DIRECTION_EPS, ClosestPair, Obstacles, closest_pair, fallback_direction, segment_sphere_distances
 from .inverse import damped_pinv
 from .params import Params
