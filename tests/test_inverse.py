@@ -56,3 +56,13 @@ def test_matches_explicit_eq_4_for_any_m_by_6(m, data):
     else:
         expected = np.linalg.pinv(J)
     np.testing.assert_allclose(res.matrix, expected, atol=1e-7 * max(1.0, np.abs(expected).max()))
+
+
+def test_without_damping_a_rank_deficient_matrix_is_inverted_like_pinv():
+    # lambda_max = 0 turns damping off; the zero direction is left out (rcond 1e-7), not blown up
+    J = np.zeros((3, 6))
+    J[0, 0] = 1.0
+    J[1, 1] = 1e-12
+    res = damped_pinv(J, 0.05, 0.0)
+    assert res.damping == 0.0
+    np.testing.assert_allclose(res.matrix, np.linalg.pinv(J, rcond=1e-7), atol=1e-12)

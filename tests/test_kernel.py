@@ -85,3 +85,20 @@ def test_kernel_rejects_wrong_shapes_with_a_named_field(ur5, q0):
     pose = ur5.ee_pose(q0)
     with pytest.raises(ValueError, match="^q: "):
         ctrl.step(q0[:5], Target.hold(pose.translation, pose.rotation), Obstacles.empty())
+
+
+@pytest.mark.parametrize("mode", ["I", "II", "III"])
+def test_kernel_matches_numpy_without_damping_at_singularities(ur5, mode):
+    """lambda_max = 0 at the wrist, elbow and shoulder singularities: both drop the same directions."""
+    pose_q = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
+    target = Target.hold(ur5.ee_pose(pose_q).translation + 0.02, ur5.ee_pose(pose_q).rotation)
+    obstacles = Obstacles.from_arrays([[0.3, 0.1, 0.5], [0.1, 0.0, 0.3]], radii=0.05)
+    for q in ([0.3, -1.0, 1.2, 0.4, 0.0, 0.2],            # wrist: theta_5 = 0
+              [0.3, -1.0, 0.0, 0.4, 1.0, 0.2],            # elbow: theta_3 = 0
+              [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]):             # stretched, wrist and elbow at once
+        q = np.array(q)
+        params = Params(lambda_max=0.0)
+        a = Controller(ur5, params, mode, backend="kernel").step(q, target, obstacles)
+        b = Controller(ur5, params, mode, backend="numpy").step(q, target, obstacles)
+        assert np.all(np.isfinite(a.qd)) and np.all(np.abs(a.qd) <= np.pi)
+        np.testing.assert_allclose(a.qd, b.qd, atol=1e-7)

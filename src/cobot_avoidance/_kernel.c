@@ -274,33 +274,26 @@ static double dls_solve(const double *A, int m, const double *b, double eps, dou
     }
     *smin = sigma_min;
     double drop = (lam2 > 0.0) ? -1.0 : DROP_RCOND * DROP_RCOND * (wmax > 0.0 ? wmax : 0.0);
-    if (fast && wmin > drop && cholesky_solve(G, m, lam2, b, y) == 0) {
-        for (int j = 0; j < NJ; j++) {
+    if (!(fast && wmin > drop && cholesky_solve(G, m, lam2, b, y) == 0)) {
+        if (fast) { /* eigenvectors are needed to leave directions out */
+            memcpy(G2, G, sizeof(double) * (size_t)(m * m));
+            jacobi_eigen(G2, m, w, V);
+        }
+        for (int k = 0; k < m; k++) { /* y = V diag(1/(w + lam2)) V^T b */
             double acc = 0.0;
             for (int i = 0; i < m; i++)
-                acc += A[i * NJ + j] * y[i];
-            x[j] = acc;
+                acc += V[i * m + k] * b[i];
+            double den = w[k] + lam2;
+            z[k] = (w[k] <= drop || den <= 1e-24) ? 0.0 : acc / den;
         }
-        return lam2;
+        for (int i = 0; i < m; i++) {
+            double acc = 0.0;
+            for (int k = 0; k < m; k++)
+                acc += V[i * m + k] * z[k];
+            y[i] = acc;
+        }
     }
-    if (fast) { /* eigenvectors are needed to leave directions out */
-        memcpy(G2, G, sizeof(double) * (size_t)(m * m));
-        jacobi_eigen(G2, m, w, V);
-    }
-    for (int k = 0; k < m; k++) { /* z = diag(1/(w + lam2)) V^T b */
-        double acc = 0.0;
-        for (int i = 0; i < m; i++)
-            acc += V[i * m + k] * b[i];
-        double den = w[k] + lam2;
-        z[k] = (w[k] <= drop || den <= 1e-24) ? 0.0 : acc / den;
-    }
-    for (int i = 0; i < m; i++) {
-        double acc = 0.0;
-        for (int k = 0; k < m; k++)
-            acc += V[i * m + k] * z[k];
-        y[i] = acc;
-    }
-    for (int j = 0; j < NJ; j++) {
+    for (int j = 0; j < NJ; j++) { /* x = A^T y */
         double acc = 0.0;
         for (int i = 0; i < m; i++)
             acc += A[i * NJ + j] * y[i];

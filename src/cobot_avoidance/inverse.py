@@ -7,6 +7,10 @@ from dataclasses import dataclass
 import numpy as np
 
 
+#: Without damping, singular values at or below this fraction of the largest are left out.
+DROP_RCOND = 1e-7
+
+
 @dataclass(frozen=True)
 class DampedInverse:
     """Result of :func:`damped_pinv`.
@@ -32,13 +36,17 @@ def damping_factor(sigma_min: float, eps: float, lambda_max: float) -> float:
 def damped_pinv(J: np.ndarray, eps: float, lambda_max: float) -> DampedInverse:
     """J* = Jᵀ (J Jᵀ + λ² I)⁻¹ for any m×n matrix with m ≤ n, eq. (4).
 
-    Computed from one SVD J = U Σ Vᵀ as J* = V diag(σ / (σ² + λ²)) Uᵀ, which is the same matrix and
-    stays finite when J loses rank with λ = 0 (zero singular values are then left out, as in the
-    Moore–Penrose inverse).
+    Computed from one SVD J = U Σ Vᵀ as J* = V diag(σ / (σ² + λ²)) Uᵀ, which is the same matrix. It
+    stays finite when J loses rank without damping (λ = 0, possible only with lambda_max = 0): the
+    directions with σ ≤ DROP_RCOND·σ_max are then left out, as numpy's pinv does with its rcond
+    (the compiled kernel applies the same rule).
     """
     U, s, Vt = np.linalg.svd(J, full_matrices=False)
     sigma_min = float(s[-1]) if J.shape[0] <= J.shape[1] else 0.0
     lam2 = damping_factor(sigma_min, eps, lambda_max)
     denom = s * s + lam2
-    inv = np.divide(s, denom, out=np.zeros_like(s), where=denom > 1e-24)
+    keep = denom > 1e-24
+    if lam2 == 0.0:
+        keep &= s > DROP_RCOND * s[0]
+    inv = np.divide(s, denom, out=np.zeros_like(s), where=keep)
     return DampedInverse((Vt.T * inv) @ U.T, sigma_min, lam2)
