@@ -427,10 +427,7 @@ class Controller:
         inv = damped_pinv(J, p.eps, p.lambda_max)
         qd = inv.matrix @ xdot
 
-        nonfinite = 0
-        if len(obstacles) and not (np.isfinite(obstacles.positions).all() and np.isfinite(obstacles.velocities).all()
-                                   and np.isfinite(obstacles.radii).all()):
-            nonfinite |= 1
+        nonfinite = 0 if _finite_obstacles(obstacles) else 1
         pair = closest_pair(kin.points, self._seg_a, self._seg_b, self._movable, obstacles, self._link_r_or_none)
         r = 0.0
         a_v = 0.0
