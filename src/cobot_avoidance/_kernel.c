@@ -680,31 +680,29 @@ static double box_sd(const double *p, const double *h)
     return sqrt(o0 * o0 + o1 * o1 + o2 * o2) + (top < 0.0 ? top : 0.0);
 }
 
-/* Exact signed distance from the segment a + t dl (t in [0, 1]) to a box (centre c, rotation R
- * row-major, half extents h): geometry.segment_box_distance, the same candidate list. Writes t, the
- * witness on the box surface and the unit normal from the box towards P_r (world frame). */
-static double segment_box(const double *a, const double *dl, const double *c, const double *R, const double *h,
-                          double *t_out, double *witness, double *normal)
+/* The candidate parameters t of the face planes p_i = +-h_i (also written to `faces`, nf of them) and
+ * the mid-planes p_i = 0, in the box frame (p0 + t u); returns the number written to `cands`. */
+static int plane_candidates(const double *p0, const double *u, const double *h, double *cands, double *faces,
+                            int *nf)
 {
-    double p0[3], u[3], rel[3] = {a[0] - c[0], a[1] - c[1], a[2] - c[2]};
-    for (int i = 0; i < 3; i++) { /* R^T (a - c), R^T dl */
-        p0[i] = R[i] * rel[0] + R[3 + i] * rel[1] + R[6 + i] * rel[2];
-        u[i] = R[i] * dl[0] + R[3 + i] * dl[1] + R[6 + i] * dl[2];
-    }
-    double cands[40], faces[6], knots[8];
-    int nc = 0, nf = 0;
-    cands[nc++] = 0.0;
-    cands[nc++] = 1.0;
+    int nc = 0;
+    *nf = 0;
     for (int i = 0; i < 3; i++) {
         if (u[i] != 0.0) {
             double t1 = (h[i] - p0[i]) / u[i], t2 = (-h[i] - p0[i]) / u[i];
             cands[nc++] = t1;
-            faces[nf++] = t1;
+            faces[(*nf)++] = t1;
             cands[nc++] = t2;
-            faces[nf++] = t2;
+            faces[(*nf)++] = t2;
             cands[nc++] = -p0[i] / u[i];
         }
     }
+    return nc;
+}
+
+/* The candidates |p_i| - h_i = |p_j| - h_j (where two faces are equally near), appended at cands[nc]. */
+static int bisector_candidates(const double *p0, const double *u, const double *h, double *cands, int nc)
+{
     for (int i = 0; i < 3; i++)
         for (int j = i + 1; j < 3; j++)
             for (int a_ = 0; a_ < 2; a_++)
@@ -713,6 +711,15 @@ static double segment_box(const double *a, const double *dl, const double *c, co
                     if (den != 0.0)
                         cands[nc++] = (h[i] - h[j] - si * p0[i] + sj * p0[j]) / den;
                 }
+    return nc;
+}
+
+/* Each outside piece's stationary point (the pieces lie between the face crossings in (0, 1), sorted
+ * as knots), appended at cands[nc]. */
+static int piece_candidates(const double *p0, const double *u, const double *h, const double *faces, int nf,
+                            double *cands, int nc)
+{
+    double knots[8];
     int nk = 0;
     knots[nk++] = 0.0;
     knots[nk++] = 1.0;
@@ -725,7 +732,7 @@ static double segment_box(const double *a, const double *dl, const double *c, co
             knots[j] = knots[j - 1];
             knots[j - 1] = tmp;
         }
-    for (int k = 0; k + 1 < nk; k++) { /* each outside piece's stationary point */
+    for (int k = 0; k + 1 < nk; k++) {
         double tm = 0.5 * (knots[k] + knots[k + 1]), num = 0.0, den = 0.0;
         for (int i = 0; i < 3; i++) {
             double pm = p0[i] + tm * u[i];
@@ -738,6 +745,12 @@ static double segment_box(const double *a, const double *dl, const double *c, co
         if (den > 0.0)
             cands[nc++] = num / den;
     }
+    return nc;
+}
+
+/* The t of least signed distance among the candidates: the middle of those within BOX_TIE of it. */
+static double best_candidate(const double *p0, const double *u, const double *h, const double *cands, int nc)
+{
     double sds[40], best = INFINITY;
     for (int k = 0; k < nc; k++) {
         double t = cands[k];
@@ -756,36 +769,65 @@ static double segment_box(const double *a, const double *dl, const double *c, co
             if (cands[k] < tmin) tmin = cands[k];
             if (cands[k] > tmax) tmax = cands[k];
         }
-    double t = 0.5 * (tmin + tmax);
-    double p[3] = {p0[0] + t * u[0], p0[1] + t * u[1], p0[2] + t * u[2]}, w[3], n[3] = {0.0, 0.0, 0.0};
-    double d = box_sd(p, h);
-    double q[3] = {fabs(p[0]) - h[0], fabs(p[1]) - h[1], fabs(p[2]) - h[2]};
-    if (fmax(q[0], fmax(q[1], q[2])) > 0.0) {
+    return 0.5 * (tmin + tmax);
+}
+
+/* The box point w nearest to p and the unit normal n from the box towards p, both in the box frame (R:
+ * the box's rotation, for the mid-plane's tie). Outside: the clamped point; inside: the nearest face, or
+ * the mean normal of the faces as near (an edge). */
+static void box_witness(const double *p, const double *h, const double *R, double *w, double *n)
+{
+    double q[3] = {fabs(p[0]) - h[0], fabs(p[1]) - h[1], fabs(p[2]) - h[2]}, qmax = fmax(q[0], fmax(q[1], q[2]));
+    memset(n, 0, 3 * sizeof(double));
+    if (qmax > 0.0) {
         for (int i = 0; i < 3; i++)
             w[i] = p[i] < -h[i] ? -h[i] : (p[i] > h[i] ? h[i] : p[i]);
         double v[3] = {p[0] - w[0], p[1] - w[1], p[2] - w[2]}, l = sqrt(dot3(v, v));
         for (int i = 0; i < 3; i++)
             n[i] = v[i] / l;
-    } else { /* inside: the nearest face, or the mean normal of the faces as near (an edge) */
-        double qmax = fmax(q[0], fmax(q[1], q[2])), l = 0.0;
-        memcpy(w, p, sizeof(w));
-        for (int i = 0; i < 3; i++)
-            if (q[i] >= qmax - BOX_FACE_TIE) { /* on the mid-plane: the face whose normal points up */
-                double sg = fabs(p[i]) > BOX_FACE_TIE ? (p[i] > 0.0 ? 1.0 : -1.0) : up_sign(R[i], R[3 + i], R[6 + i]);
-                w[i] = sg * h[i];
-                n[i] = sg;
-                l += 1.0;
-            }
-        l = sqrt(l);
-        for (int i = 0; i < 3; i++)
-            n[i] /= l;
+        return;
     }
+    double l = 0.0;
+    memcpy(w, p, 3 * sizeof(double));
+    for (int i = 0; i < 3; i++)
+        if (q[i] >= qmax - BOX_FACE_TIE) { /* on the mid-plane: the face whose normal points up */
+            double sg = fabs(p[i]) > BOX_FACE_TIE ? (p[i] > 0.0 ? 1.0 : -1.0) : up_sign(R[i], R[3 + i], R[6 + i]);
+            w[i] = sg * h[i];
+            n[i] = sg;
+            l += 1.0;
+        }
+    l = sqrt(l);
+    for (int i = 0; i < 3; i++)
+        n[i] /= l;
+}
+
+/* Exact signed distance from the segment a + t dl (t in [0, 1]) to a box (centre c, rotation R
+ * row-major, half extents h): geometry.segment_box_distance, the same candidate list. Writes t, the
+ * witness on the box surface and the unit normal from the box towards P_r (world frame). */
+static double segment_box(const double *a, const double *dl, const double *c, const double *R, const double *h,
+                          double *t_out, double *witness, double *normal)
+{
+    double p0[3], u[3], rel[3] = {a[0] - c[0], a[1] - c[1], a[2] - c[2]};
+    for (int i = 0; i < 3; i++) { /* R^T (a - c), R^T dl */
+        p0[i] = R[i] * rel[0] + R[3 + i] * rel[1] + R[6 + i] * rel[2];
+        u[i] = R[i] * dl[0] + R[3 + i] * dl[1] + R[6 + i] * dl[2];
+    }
+    double cands[40], faces[6], w[3], n[3];
+    int nf, nc = 2;
+    cands[0] = 0.0;
+    cands[1] = 1.0;
+    nc += plane_candidates(p0, u, h, cands + 2, faces, &nf);
+    nc = bisector_candidates(p0, u, h, cands, nc);
+    nc = piece_candidates(p0, u, h, faces, nf, cands, nc);
+    double t = best_candidate(p0, u, h, cands, nc);
+    double p[3] = {p0[0] + t * u[0], p0[1] + t * u[1], p0[2] + t * u[2]};
+    box_witness(p, h, R, w, n);
     for (int i = 0; i < 3; i++) { /* to the world frame */
         witness[i] = c[i] + R[3 * i] * w[0] + R[3 * i + 1] * w[1] + R[3 * i + 2] * w[2];
         normal[i] = R[3 * i] * n[0] + R[3 * i + 1] * n[1] + R[3 * i + 2] * n[2];
     }
     *t_out = t;
-    return d;
+    return box_sd(p, h);
 }
 
 /* The running minimum of closest_pair: the best movable pair and the clearance over all segments. */
@@ -2136,32 +2178,15 @@ static int read_args(PyObject *const *argv, Py_ssize_t argc, double **ptr, Py_ss
     return 0;
 }
 
-/* The arguments of step() into `st` (and the structures it points to); -1 with a Python exception. */
-static int parse_step(PyObject *const *argv, Py_ssize_t argc, Step *st, Chain *ch, Prm *prm, ObstacleSet *obs,
-                      double **out)
+/* The obstacle set of step()'s arrays, its sizes checked against the radii (M) and the box centres (K);
+ * -1 with a Python exception. */
+static int parse_obstacles(PyObject *const *argv, double *const *ptr, const Py_ssize_t *len, ObstacleSet *obs)
 {
-    double *ptr[N_ARRAYS];
-    Py_ssize_t len[N_ARRAYS];
-    int flag[N_FLAGS];
-    if (read_args(argv, argc, ptr, len, flag) != 0)
-        return -1;
-    if (parse_chain(ptr[A_CHAIN], len[A_CHAIN], ch) != 0) {
-        PyErr_SetString(PyExc_ValueError, "chain: inconsistent header or sizes (see _kernel.c)");
-        return -1;
-    }
-    const int nj = ch->nj;
     ObstacleSet o = {len[A_CAP_R], len[A_BOX_C] / 3, ptr[A_CAP_A], ptr[A_CAP_B], ptr[A_CAP_VA], ptr[A_CAP_VB],
                      ptr[A_CAP_R], 0, ptr[A_BOX_C], ptr[A_BOX_R], ptr[A_BOX_H], ptr[A_BOX_V], ptr[A_BOX_W]};
     o.spheres = argv[A_CAP_B] == argv[A_CAP_A] && argv[A_CAP_VB] == argv[A_CAP_VA];
     *obs = o;
-    if (len[A_Q] != nj || len[A_LINK_R] != ch->ns || len[A_QDD_MAX] != nj || len[A_QDDD_MAX] != nj
-        || len[A_JOINT_RANGE] != 3 * nj) {
-        PyErr_Format(PyExc_TypeError, "q, qdd_max, qddd_max: expected %d values, joint_range %d, link_r %d", nj,
-                     3 * nj, ch->ns);
-        return -1;
-    }
-    const Py_ssize_t M = o.M;
-    const Py_ssize_t K = o.K;
+    const Py_ssize_t M = o.M, K = o.K;
     if (len[A_CAP_A] != 3 * M || len[A_CAP_B] != 3 * M || len[A_CAP_VA] != 3 * M || len[A_CAP_VB] != 3 * M
         || len[A_BOX_C] != 3 * K || len[A_BOX_R] != 9 * K || len[A_BOX_H] != 3 * K || len[A_BOX_V] != 3 * K
         || len[A_BOX_W] != 3 * K) {
@@ -2169,14 +2194,12 @@ static int parse_step(PyObject *const *argv, Py_ssize_t argc, Step *st, Chain *c
                         "centres, half extents, velocities (K, 3) and rotations (K, 3, 3)");
         return -1;
     }
-    if (flag[4] != LAW_PAPER && flag[4] != LAW_SMOOTH) {
-        PyErr_SetString(PyExc_ValueError, "law: unknown code (layout.KERNEL_LAWS)");
-        return -1;
-    }
-    *prm = parse_prm(ptr[A_PRM]);
-    st->ch = ch;
-    st->prm = prm;
-    st->obs = obs;
+    return 0;
+}
+
+/* The state, target, limits and flags of step() into `st` (its arrays' sizes already checked). */
+static void fill_step(Step *st, double *const *ptr, const int *flag)
+{
     st->q = ptr[A_Q];
     st->p_d = ptr[A_PD];
     st->R_d = ptr[A_RD];
@@ -2196,8 +2219,41 @@ static int parse_step(PyObject *const *argv, Py_ssize_t argc, Step *st, Chain *c
     st->law = flag[4];
     st->limits = flag[5];
     st->qdd_finite = 1;
-    for (int j = 0; j < nj; j++)
+    for (int j = 0; j < st->ch->nj; j++)
         st->qdd_finite &= isfinite(st->qdd_max[j]) != 0;
+}
+
+/* The arguments of step() into `st` (and the structures it points to); -1 with a Python exception. */
+static int parse_step(PyObject *const *argv, Py_ssize_t argc, Step *st, Chain *ch, Prm *prm, ObstacleSet *obs,
+                      double **out)
+{
+    double *ptr[N_ARRAYS];
+    Py_ssize_t len[N_ARRAYS];
+    int flag[N_FLAGS];
+    if (read_args(argv, argc, ptr, len, flag) != 0)
+        return -1;
+    if (parse_chain(ptr[A_CHAIN], len[A_CHAIN], ch) != 0) {
+        PyErr_SetString(PyExc_ValueError, "chain: inconsistent header or sizes (see _kernel.c)");
+        return -1;
+    }
+    const int nj = ch->nj;
+    if (len[A_Q] != nj || len[A_LINK_R] != ch->ns || len[A_QDD_MAX] != nj || len[A_QDDD_MAX] != nj
+        || len[A_JOINT_RANGE] != 3 * nj) {
+        PyErr_Format(PyExc_TypeError, "q, qdd_max, qddd_max: expected %d values, joint_range %d, link_r %d", nj,
+                     3 * nj, ch->ns);
+        return -1;
+    }
+    if (parse_obstacles(argv, ptr, len, obs) != 0)
+        return -1;
+    if (flag[4] != LAW_PAPER && flag[4] != LAW_SMOOTH) {
+        PyErr_SetString(PyExc_ValueError, "law: unknown code (layout.KERNEL_LAWS)");
+        return -1;
+    }
+    *prm = parse_prm(ptr[A_PRM]);
+    st->ch = ch;
+    st->prm = prm;
+    st->obs = obs;
+    fill_step(st, ptr, flag);
     *out = ptr[A_OUT];
     return 0;
 }
@@ -2232,74 +2288,100 @@ static void pack_nonfinite(double *out, int nonfinite)
     out[OUT_ENGAGED] = -1.0;
 }
 
+/* obstacle_flags over all the obstacle set's arrays: bit 0 non-finite values, bit 2 a negative radius. */
+static int obstacle_set_flags(const ObstacleSet *o)
+{
+    const Py_ssize_t M = o->M, K = o->K;
+    const double *arrays[10] = {o->a, o->b, o->va, o->vb, o->r, o->bc, o->bR, o->bh, o->bv, o->bw};
+    const Py_ssize_t lengths[10] = {3 * M, 3 * M, 3 * M, 3 * M, M, 3 * K, 9 * K, 3 * K, 3 * K, 3 * K};
+    return obstacle_flags(arrays, lengths, 10, o->r, M);
+}
+
+/* closest_pair and the environment's contacts (controller._step_numpy's law_closest): the obstacle
+ * pair's contact in `closest` (zeroed if none), the floor's and self contacts in `extras`, the smooth
+ * law's pairs in `heap` (controller._pairs). Returns the law's closest contact, NULL if none. */
+static const Contact *law_contacts(Step *st, Strongest *heap, Contact *closest, Contact *extras)
+{
+    const int collect = st->law == LAW_SMOOTH && st->avoidance;
+    heap->count = 0;
+    closest_pair(st, collect ? heap : NULL, &st->pair);
+    memset(closest, 0, sizeof(*closest));
+    if (st->pair.segment >= 0) {
+        contact(st, st->pair.segment, st->pair.obstacle, st->pair.distance, st->pair.x, closest);
+        contact_direction(st, closest);
+        memcpy(st->pair.witness, closest->witness, sizeof(closest->witness));
+    }
+    const Contact *law_closest = st->pair.segment >= 0 ? closest : NULL;
+    const int n_extra = extra_contacts(st, extras); /* floor, self (environment) */
+    for (int i = 0; i < n_extra; i++) {
+        if (law_closest == NULL || extras[i].distance < law_closest->distance)
+            law_closest = &extras[i];
+        if (collect && extras[i].activation > 0.0) /* controller._pairs' tail */
+            keep_strongest(heap, &extras[i]);
+    }
+    return law_closest;
+}
+
+/* The law's q-dot made safe to send: qd_raw its copy, a non-finite command replaced by zero (returns
+ * bit 1 of the flags then), saturated for the paper law (the smooth law keeps q-dot within the bounds
+ * itself and set *saturated). */
+static int sendable(const Step *st, double *qd, double *qd_raw, int *saturated)
+{
+    const int nj = st->ch->nj;
+    int bad = 0;
+    for (int j = 0; j < nj; j++) {
+        qd_raw[j] = qd[j];
+        bad |= !isfinite(qd[j]);
+    }
+    if (bad)
+        memset(qd, 0, sizeof(double) * NJ_MAX);
+    if (st->law == LAW_PAPER)
+        *saturated = saturate(qd, nj, st->prm->qd_max, st->scale);
+    return bad ? 2 : 0;
+}
+
+/* The limits stages (limit, position_limit) on qd, then the result vector (pack and the stages' fields). */
+static void limits_and_pack(Step *st, double *qd, const double *qd_raw, const Contact *closest,
+                            const Contact *law_closest, double a_v, int saturated, int nonfinite, double *out)
+{
+    const int nj = st->ch->nj;
+    double qdd[NJ_MAX];
+    int joint_limited[NJ_MAX], bits = 0;
+    int limited = limit(st, qd, qdd);
+    position_limit(st, qd, qdd, joint_limited);
+    pack(out, nj, &st->k, &st->task, &st->pair, closest->direction, closest->radius, a_v, qd_raw, qd, saturated,
+         nonfinite);
+    for (int j = 0; j < nj; j++) {
+        out[OUT_QDD + j] = qdd[j];
+        bits |= joint_limited[j] << j;
+    }
+    out[OUT_LIMITED] = limited;
+    out[OUT_JOINT_LIMITED] = bits;
+    out[OUT_ENGAGED] = law_closest != NULL && !(a_v <= 0.0) ? (double)law_closest->obstacle : -1.0;
+}
+
 /* One control cycle: the phases of controller._step_numpy, in its order. */
 static void step(Step *st, double *out)
 {
-    const int nj = st->ch->nj;
-    const ObstacleSet *o = st->obs;
-    const Py_ssize_t M = o->M;
     Contact closest, extras[EXTRA_MAX]; /* the obstacle pair's contact; the environment's (floor, self) */
-    Strongest heap; /* the smooth law's pairs */
-    double qd[NJ_MAX], qd_raw[NJ_MAX], qdd[NJ_MAX], a_v;
-    int saturated = 0, bad = 0;
-    const Py_ssize_t K = o->K;
-    heap.count = 0;
-    const double *arrays[10] = {o->a, o->b, o->va, o->vb, o->r, o->bc, o->bR, o->bh, o->bv, o->bw};
-    const Py_ssize_t lengths[10] = {3 * M, 3 * M, 3 * M, 3 * M, M, 3 * K, 9 * K, 3 * K, 3 * K, 3 * K};
-    int nonfinite = obstacle_flags(arrays, lengths, 10, o->r, M);
+    Strongest heap;                     /* the smooth law's pairs */
+    double qd[NJ_MAX], qd_raw[NJ_MAX], a_v;
+    int saturated = 0, nonfinite = obstacle_set_flags(st->obs);
     if (!finite_state(st)) {
         pack_nonfinite(out, nonfinite);
         return;
     }
     kinematics(st->ch, st->q, &st->k);
-    task_term(&st->k, nj, st->p_d, st->R_d, st->v_d, st->w_d, st->prm, st->qdd_max, st->qdd_finite,
+    task_term(&st->k, st->ch->nj, st->p_d, st->R_d, st->v_d, st->w_d, st->prm, st->qdd_max, st->qdd_finite,
               st->law == LAW_SMOOTH && st->limits, &st->task);
     segments_of(st->ch, &st->k, &st->sg);
-    if (st->law == LAW_SMOOTH && st->avoidance)
-        closest_pair(st, &heap, &st->pair); /* and the smooth law's pairs */
-    else
-        closest_pair(st, NULL, &st->pair);
-    memset(&closest, 0, sizeof(closest));
-    if (st->pair.segment >= 0) {
-        contact(st, st->pair.segment, st->pair.obstacle, st->pair.distance, st->pair.x, &closest);
-        contact_direction(st, &closest);
-        memcpy(st->pair.witness, closest.witness, sizeof(closest.witness));
-    }
-    const Contact *law_closest = st->pair.segment >= 0 ? &closest : NULL; /* the law's closest pair */
-    const int n_extra = extra_contacts(st, extras);                          /* floor, self (environment) */
-    for (int i = 0; i < n_extra; i++) {
-        if (law_closest == NULL || extras[i].distance < law_closest->distance)
-            law_closest = &extras[i];
-        if (st->law == LAW_SMOOTH && st->avoidance && extras[i].activation > 0.0) /* controller._pairs' tail */
-            keep_strongest(&heap, &extras[i]);
-    }
+    const Contact *law_closest = law_contacts(st, &heap, &closest, extras);
     if (st->law == LAW_SMOOTH)
         a_v = smooth_law(st, &heap, qd, &saturated);
     else
         a_v = paper_law(st, law_closest, qd);
-    for (int j = 0; j < nj; j++) { /* a non-finite command (non-finite q or target) is never sent */
-        qd_raw[j] = qd[j];
-        bad |= !isfinite(qd[j]);
-    }
-    if (bad) {
-        memset(qd, 0, sizeof(qd));
-        nonfinite |= 2;
-    }
-    if (st->law == LAW_PAPER) /* the smooth law keeps q-dot within the bounds itself */
-        saturated = saturate(qd, nj, st->prm->qd_max, st->scale);
-    int limited = limit(st, qd, qdd);
-    int joint_limited[NJ_MAX];
-    position_limit(st, qd, qdd, joint_limited);
-    pack(out, nj, &st->k, &st->task, &st->pair, closest.direction, closest.radius, a_v, qd_raw, qd, saturated,
-         nonfinite);
-    for (int j = 0; j < nj; j++)
-        out[OUT_QDD + j] = qdd[j];
-    out[OUT_LIMITED] = limited;
-    int bits = 0;
-    for (int j = 0; j < nj; j++)
-        bits |= joint_limited[j] << j;
-    out[OUT_JOINT_LIMITED] = bits;
-    out[OUT_ENGAGED] = law_closest != NULL && !(a_v <= 0.0) ? (double)law_closest->obstacle : -1.0;
+    nonfinite |= sendable(st, qd, qd_raw, &saturated);
+    limits_and_pack(st, qd, qd_raw, &closest, law_closest, a_v, saturated, nonfinite, out);
 }
 
 /*
