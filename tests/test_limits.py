@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from cobot_avoidance import Controller, InputError, Obstacles, Params, Robot, Target
-from cobot_avoidance.limits import capacity, resolve, shaped_gain, shaped_task_rhs, track
+from cobot_avoidance.limits import capacity, reaction_time, resolve, shaped_gain, shaped_task_rhs, track
 from cobot_avoidance.metrics import compute_metrics
 from cobot_avoidance.scenarios import load_scenario
 from cobot_avoidance.simulate import simulate
@@ -71,6 +71,35 @@ def test_shaped_gain_is_linear_near_the_target_and_the_braking_curve_far_from_it
     # continuous at the switch
     e0 = 2 * a / k**2
     assert abs(shaped_gain(e0 * (1 - 1e-9), k, a) - shaped_gain(e0 * (1 + 1e-9), k, a)) < 1e-8
+
+
+def test_shaped_gain_with_a_delay_coasts_then_brakes_to_rest_exactly_at_the_target():
+    # Hand-solved: a = 2 m/s², τ = 0.5 s, e = 1.25 m: v·0.5 + v²/4 = 1.25 -> v² + 2v − 5 = 0 -> v = √6 − 1.
+    assert shaped_gain(1.25, 1e9, 2.0, 0.5) == pytest.approx(math.sqrt(6.0) - 1.0, rel=1e-12)
+    # Simulation oracle: coast τ at v, then brake at a, in small steps: the distance covered is e.
+    a, tau, dt = 3.0, 0.041, 1e-6
+    for e in (0.005, 0.02, 0.1):
+        v = shaped_gain(e, 1e9, a, tau)
+        t_brake = v / a
+        covered = v * tau + sum((v - a * (i + 0.5) * dt) * dt for i in range(int(t_brake / dt)))
+        assert covered == pytest.approx(e, rel=1e-3)
+    # No delay: the braking curve √(2ae) of before; a delay only ever lowers the speed; continuous, increasing.
+    assert shaped_gain(0.1, 1e9, 2.0, 0.0) == pytest.approx(math.sqrt(0.4))
+    es = np.linspace(0.0, 0.2, 2001)
+    vs = np.array([shaped_gain(e, 20.0, 2.0, 0.041) for e in es])
+    assert np.all(np.diff(vs) >= 0.0) and np.max(np.diff(vs)) <= 20.0 * (es[1] - es[0]) + 1e-12  # Lipschitz: gain
+    assert np.all(vs <= np.array([shaped_gain(e, 20.0, 2.0) for e in es]) + 1e-15)
+    assert shaped_gain(0.1, 20.0, 0.0, 0.041) == 0.0 and shaped_gain(0.1, 20.0, math.inf, 0.041) == pytest.approx(2.0)
+
+
+def test_reaction_time_is_a_period_plus_the_slowest_jerk_limited_reversal():
+    # The UR5's table (robots/ur5.toml): 2·34/1700 = 2·22/1100 = 2·40/2000 = 0.04 s, plus dt = 1 ms.
+    ur5 = Robot.load("ur5")
+    assert reaction_time(ur5.acceleration_limit, ur5.jerk_limit, 1e-3) == pytest.approx(0.041)
+    qdd, qddd = np.array([10.0, 40.0]), np.array([1000.0, 1000.0])
+    assert reaction_time(qdd, qddd, 2e-3) == pytest.approx(2e-3 + 0.08)
+    assert reaction_time(qdd, np.full(2, np.inf), 2e-3) == pytest.approx(2e-3)  # no jerk limit: the period
+    assert reaction_time(np.full(2, np.inf), qddd, 2e-3) == 0.0  # no acceleration limit: nothing to shape
 
 
 def test_capacity_is_the_largest_row_acceleration_within_the_joint_limits():

@@ -512,13 +512,32 @@ static double capacity(const double *row, const double *qdd_max, int n)
     return acc;
 }
 
-/* limits.shaped_gain: gain * error near zero, at most sqrt(2 accel error) (the speed from which accel
- * brakes to rest at the target); gain * error when accel is infinite. */
-static double shaped_gain(double error, double gain, double accel)
+/* limits.reaction_time: how long a feedback term plans to coast before its braking acts, in [s]: dt plus
+ * the slowest joint's jerk-limited reversal of its acceleration, 2 qdd_max / qddd_max (0 without a
+ * jerk limit); 0 when no acceleration limit is finite. */
+static double reaction_time(const double *qdd_max, const double *qddd_max, double dt, int n)
+{
+    int any = 0;
+    double ramp = 0.0;
+    for (int j = 0; j < n; j++) {
+        any |= isfinite(qdd_max[j]) != 0;
+        if (isfinite(qdd_max[j]) && isfinite(qddd_max[j]) && qddd_max[j] > 0.0)
+            ramp = fmax(ramp, 2.0 * qdd_max[j] / qddd_max[j]);
+    }
+    return any ? dt + ramp : 0.0;
+}
+
+/* limits.shaped_gain: gain * error near zero, at most the speed v from which accel brakes to rest at
+ * the target after coasting `delay` [s], v delay + v^2 / (2 accel) = error; gain * error when accel is
+ * infinite. */
+static double shaped_gain(double error, double gain, double accel, double delay)
 {
     if (!isfinite(accel))
         return gain * error;
-    double linear = gain * error, braking = sqrt(2.0 * fmax(accel, 0.0) * error);
+    double a = fmax(accel, 0.0);
+    if (a == 0.0)
+        return 0.0;
+    double linear = gain * error, braking = a * (sqrt(delay * delay + 2.0 * fmax(error, 0.0) / a) - delay);
     return braking < linear ? braking : linear;
 }
 
@@ -526,7 +545,7 @@ static double shaped_gain(double error, double gain, double accel)
  * feedback speeds shaped by shaped_gain with BRAKING_SHARE of the joints' capacity along them
  * (qdd_finite: every qdd_max is finite; else the capacity is infinite). */
 static void shaped_task_rhs(const double *e, const double *ff, double k_e, const double *J, int nj,
-                            const double *qdd_max, int qdd_finite, double *rhs)
+                            const double *qdd_max, int qdd_finite, double delay, double *rhs)
 {
     memcpy(rhs, ff, 6 * sizeof(double));
     for (int blk = 0; blk < 6; blk += 3) {
@@ -540,7 +559,7 @@ static void shaped_task_rhs(const double *e, const double *ff, double k_e, const
                 row[j] = u[0] * J[blk * nj + j] + u[1] * J[(blk + 1) * nj + j] + u[2] * J[(blk + 2) * nj + j];
             accel = BRAKING_SHARE * capacity(row, qdd_max, nj);
         }
-        double gain = shaped_gain(size, k_e, accel);
+        double gain = shaped_gain(size, k_e, accel, delay);
         for (int i = 0; i < 3; i++)
             rhs[blk + i] += u[i] * gain;
     }
@@ -569,14 +588,14 @@ static void track(const double *v, const double *a, const double *target, const 
  * the acceleration limits (shaped_task_rhs). */
 static void task_term(const Kinematics *k, int nj, const double *p_d, const double *R_d, const double *v_d,
                       const double *w_d, const Prm *prm, const double *qdd_max, int qdd_finite, int shape,
-                      TaskTerm *t)
+                      double delay, TaskTerm *t)
 {
     for (int i = 0; i < 3; i++)
         t->e[i] = p_d[i] - k->pee[i];
     orientation_error(k->Ree, R_d, t->e + 3);
     if (shape) {
         double ff[6] = {v_d[0], v_d[1], v_d[2], w_d[0], w_d[1], w_d[2]};
-        shaped_task_rhs(t->e, ff, prm->k_e, k->J, nj, qdd_max, qdd_finite, t->xdot);
+        shaped_task_rhs(t->e, ff, prm->k_e, k->J, nj, qdd_max, qdd_finite, delay, t->xdot);
     } else {
         for (int i = 0; i < 3; i++) {
             t->xdot[i] = v_d[i] + prm->k_e * t->e[i];
@@ -1181,6 +1200,7 @@ typedef struct {
     const double *qdd_max, *qddd_max;           /* nj each, inf: none */
     const double *joint_range;                  /* 3 nj: lower, upper [rad], braking deceleration [rad/s^2] */
     int mode, avoidance, relative, scale, law, limits, qdd_finite;
+    double delay;                               /* limits.reaction_time, [s] (0 without limits) */
     Kinematics k;
     TaskTerm task;
     Segments sg;
@@ -1629,7 +1649,7 @@ static double row_target(const Step *st, const Contact *c, const double *row)
 {
     double approach, g = gap(c, st->prm, &approach);
     double sg = g > 0.0 ? 1.0 : (g < 0.0 ? -1.0 : 0.0);
-    return approach - sg * shaped_gain(fabs(g), st->prm->k_e, braking(st, row));
+    return approach - sg * shaped_gain(fabs(g), st->prm->k_e, braking(st, row), st->delay);
 }
 
 /* laws.escape_target: the least speed along a blocked contact's escape row `row`, in [m/s]. */
@@ -1638,7 +1658,7 @@ static double escape_target(const Step *st, const Contact *c, const double *row)
     double approach, g = gap(c, st->prm, &approach);
     if (g >= 0.0)
         return 0.0;
-    return c->escape_weight * shaped_gain(-g, st->prm->k_e, braking(st, row));
+    return c->escape_weight * shaped_gain(-g, st->prm->k_e, braking(st, row), st->delay);
 }
 
 /* Append one row v^T J_0p (v: a unit direction) with its target and weight. */
@@ -2221,6 +2241,7 @@ static void fill_step(Step *st, double *const *ptr, const int *flag)
     st->qdd_finite = 1;
     for (int j = 0; j < st->ch->nj; j++)
         st->qdd_finite &= isfinite(st->qdd_max[j]) != 0;
+    st->delay = st->limits ? reaction_time(st->qdd_max, st->qddd_max, st->prm->dt, st->ch->nj) : 0.0;
 }
 
 /* The arguments of step() into `st` (and the structures it points to); -1 with a Python exception. */
@@ -2373,7 +2394,7 @@ static void step(Step *st, double *out)
     }
     kinematics(st->ch, st->q, &st->k);
     task_term(&st->k, st->ch->nj, st->p_d, st->R_d, st->v_d, st->w_d, st->prm, st->qdd_max, st->qdd_finite,
-              st->law == LAW_SMOOTH && st->limits, &st->task);
+              st->law == LAW_SMOOTH && st->limits, st->delay, &st->task);
     segments_of(st->ch, &st->k, &st->sg);
     const Contact *law_closest = law_contacts(st, &heap, &closest, extras);
     if (st->law == LAW_SMOOTH)

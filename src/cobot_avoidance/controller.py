@@ -320,17 +320,18 @@ class TaskTerm:
 
 
 def task_term(kin: Kinematics, target: "Target", k_e: float, eps: float, lambda_max: float,
-              qdd_max: np.ndarray | None = None) -> TaskTerm:
+              qdd_max: np.ndarray | None = None, delay: float = 0.0) -> TaskTerm:
     """CLIK term, eqs. (11)-(12): q̇_task = J*(ẋ_d + K e), K = k_e I.
 
     With ``qdd_max`` (a law that honours acceleration limits), the feedback K e is shaped so that the
-    joints can brake it (:func:`limits.shaped_task_rhs`); it equals k_e e for small errors."""
+    joints can brake it after coasting ``delay`` [s] (:func:`limits.shaped_task_rhs`); it equals k_e e
+    for small errors."""
     e = np.concatenate([target.position - kin.ee_position, orientation_error(kin.ee_rotation, target.rotation)])
     feedforward = np.concatenate([target.linear_velocity, target.angular_velocity])
     if qdd_max is None:
         rhs = feedforward + k_e * e
     else:
-        rhs = limits.shaped_task_rhs(e, feedforward, k_e, kin.ee_jacobian, qdd_max)
+        rhs = limits.shaped_task_rhs(e, feedforward, k_e, kin.ee_jacobian, qdd_max, delay)
     inv = damped_pinv(kin.ee_jacobian, eps, lambda_max)
     return TaskTerm(e, rhs, inv.matrix @ rhs, inv.sigma_min, inv.damping)
 
@@ -403,6 +404,8 @@ class Controller:
         self._qddd_max = np.ascontiguousarray(limits.resolve(p.qddd_max, self.robot.jerk_limit, self.nv, "qddd_max"),
                                               dtype=float)
         self._limits_on = bool(np.isfinite(self._qdd_max).any() or np.isfinite(self._qddd_max).any())
+        #: How long the law's feedback terms plan to coast before braking, in [s] (limits.reaction_time).
+        self._delay = limits.reaction_time(self._qdd_max, self._qddd_max, p.dt) if self._limits_on else 0.0
         # The joint position limits of every preset (limits.position_limit): lower, upper [rad], braking
         # deceleration [rad/s²], one contiguous (3·nv,) vector as the kernel reads it.
         self._joint_range = np.ascontiguousarray(np.concatenate([
@@ -619,7 +622,7 @@ class Controller:
             return
         kin = self.robot.kinematics(q)                                   # kinematics
         task = task_term(kin, target, p.k_e, p.eps, p.lambda_max,        # task_term
-                         self._qdd_max if self.law.bounded and self._limits_on else None)
+                         self._qdd_max if self.law.bounded and self._limits_on else None, self._delay)
         scale, gap = 1.0, np.inf
         if p.ssm != "off" and len(obstacles):                            # separation (ISO/TS 15066)
             watch = self._monitor(kin, obstacles, task.qd)
@@ -639,7 +642,7 @@ class Controller:
                                   lambda below: self._contacts(kin, obstacles, below, extra),
                                   lambda below: self._pairs(kin, obstacles, below, extra), task.damping, p.v_rep,
                                   p.r_min, self._region, p.eps, p.lambda_max, bounds, self._qdd_max, p.k_e, p.v_inf,
-                                  p.v_sup)
+                                  p.v_sup, self._delay)
         result = self.law.command(law_input)                            # law
         self.last_repulsion = result.repulsion
         qd = result.qd

@@ -135,6 +135,8 @@ class LawInput:
             limits, in [rad/s], for a law that honours them (``bounded = True``); ``None``: none.
         qdd_max: The joints' acceleration limits, in [rad/s²] (``inf``: none), for feedback terms
             shaped to what the joints can brake (:func:`limits.shaped_gain`).
+        delay: How long those terms plan to coast before their braking acts, in [s]
+            (:func:`limits.reaction_time`: a period plus the jerk-limited reversal of the acceleration).
         k_e, v_inf, v_sup: CLIK gain, in [1/s], and the speeds of the radius ramp, in [m/s].
     """
 
@@ -156,6 +158,7 @@ class LawInput:
     k_e: float = 20.0
     v_inf: float = 0.1
     v_sup: float = 0.5
+    delay: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -398,7 +401,7 @@ def escape_target(c: Contact, inp: "LawInput") -> float:
     _, gap = _gap(c, inp)
     if gap >= 0.0:
         return 0.0
-    return c.escape_weight * limits.shaped_gain(-gap, inp.k_e, _braking(c.escape @ c.J0p, inp))
+    return c.escape_weight * limits.shaped_gain(-gap, inp.k_e, _braking(c.escape @ c.J0p, inp), inp.delay)
 
 
 def row_target(c: Contact, inp: "LawInput") -> float:
@@ -408,7 +411,8 @@ def row_target(c: Contact, inp: "LawInput") -> float:
     joints can brake it (:func:`limits.shaped_gain`). Negative: the link may approach; positive: it must
     move away."""
     approach, gap = _gap(c, inp)
-    return approach - float(np.sign(gap)) * limits.shaped_gain(abs(gap), inp.k_e, _braking(c.direction @ c.J0p, inp))
+    return approach - float(np.sign(gap)) * limits.shaped_gain(abs(gap), inp.k_e, _braking(c.direction @ c.J0p, inp),
+                                                                inp.delay)
 
 
 def smooth_rows(inp: LawInput, engaged: Sequence[Contact]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

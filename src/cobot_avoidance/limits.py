@@ -155,20 +155,44 @@ def capacity(row: np.ndarray, qdd_max: np.ndarray) -> float:
     return float(np.sum(qdd_max * np.abs(row)))
 
 
-def shaped_gain(error: float, gain: float, accel: float) -> float:
-    """The feedback speed for an error of size ``error`` >= 0: ``gain·error`` near zero, and no more than
-    √(2·accel·error), the speed from which ``accel`` can still brake to rest exactly at the target
-    (the time-optimal braking curve). Continuous; equal to the linear law when accel is infinite."""
+def reaction_time(qdd_max: np.ndarray, qddd_max: np.ndarray, dt: float) -> float:
+    """How long a feedback term must plan to coast before its braking acts, in [s]: one control period
+    (the command acts from the next step) plus the time the jerk-limited tracking (:func:`track`) needs
+    to turn a joint's acceleration from +qdd_max to −qdd_max, 2·qdd_max/qddd_max, for the slowest
+    joint (0 without a jerk limit; 0 in all without acceleration limits, where braking is immediate).
+
+    Counting that time as coasting (no braking at all) over-estimates the stopping distance of the
+    jerk ramp, which does brake during its second half: the bound is conservative. The UR5's table
+    (34–40 rad/s², 1 100–2 000 rad/s³) gives 2·0.02 s + dt = 0.041 s at dt = 1 ms."""
+    finite = np.isfinite(qdd_max) & np.isfinite(qddd_max) & (qddd_max > 0)
+    if not np.isfinite(qdd_max).any():
+        return 0.0
+    ramp = float(np.max(2.0 * qdd_max[finite] / qddd_max[finite])) if finite.any() else 0.0
+    return float(dt) + ramp
+
+
+def shaped_gain(error: float, gain: float, accel: float, delay: float = 0.0) -> float:
+    """The feedback speed for an error of size ``error`` >= 0 [m or rad]: ``gain·error`` near zero, and
+    no more than the speed v from which ``accel`` can still brake to rest exactly at the target after
+    coasting ``delay`` [s] first, v·delay + v²/(2·accel) = error, i.e.
+    v = accel·(√(delay² + 2·error/accel) − delay) (√(2·accel·error) without delay: the time-optimal
+    braking curve). Continuous and increasing in ``error``; equal to the linear law when accel is
+    infinite."""
     if not np.isfinite(accel):
         return gain * error
-    return min(gain * error, float(np.sqrt(2.0 * max(accel, 0.0) * error)))
+    a = max(accel, 0.0)
+    if a == 0.0:
+        return 0.0
+    e = max(error, 0.0)
+    return min(gain * error, a * (float(np.sqrt(delay * delay + 2.0 * e / a)) - delay))
 
 
 def shaped_task_rhs(error: np.ndarray, feedforward: np.ndarray, k_e: float, J: np.ndarray,
-                    qdd_max: np.ndarray) -> np.ndarray:
+                    qdd_max: np.ndarray, delay: float = 0.0) -> np.ndarray:
     """ẋ_d + K e of eq. (11) with each of the position and orientation errors' feedback speed shaped by
-    :func:`shaped_gain` with the acceleration the joints can give along it (times BRAKING_SHARE).
-    Without acceleration limits it is exactly the paper's ẋ_d + k_e e."""
+    :func:`shaped_gain` with the acceleration the joints can give along it (times BRAKING_SHARE), after
+    coasting ``delay`` [s] (:func:`reaction_time`). Without acceleration limits it is exactly the
+    paper's ẋ_d + k_e e."""
     rhs = feedforward.copy()
     for rows in (slice(0, 3), slice(3, 6)):
         e = error[rows]
@@ -177,5 +201,5 @@ def shaped_task_rhs(error: np.ndarray, feedforward: np.ndarray, k_e: float, J: n
             continue
         u = e / size
         accel = BRAKING_SHARE * capacity(u @ J[rows], qdd_max) if np.isfinite(qdd_max).all() else np.inf
-        rhs[rows] += u * shaped_gain(size, k_e, accel)
+        rhs[rows] += u * shaped_gain(size, k_e, accel, delay)
     return rhs
