@@ -137,3 +137,93 @@ def test_the_speed_limit_is_a_bound_of_the_law():
     obs = Obstacles.from_arrays([centre], [0.0, 0.0, 1.5], 0.03)
     res = Controller(ROBOT, SMOOTH, "I").step(Q0, hold(Q0), obs)
     assert np.abs(res.qd).max() <= np.pi + 1e-12 and res.saturated
+
+
+# --- the solve itself: the minimiser of the weighted objective over the box -------------------------
+
+def _objective_and_gradient(x, A, b, w, one_sided, J, rhs, damping):
+    """f and ∇f of laws.weighted_solve's objective, written out here (not the library's)."""
+    r = A @ x - b
+    r = np.where(one_sided, np.minimum(r, 0.0), r)
+    e = J @ x - rhs
+    return float(w @ (r * r) + e @ e + damping * x @ x), 2.0 * (A.T @ (w * r) + J.T @ e + damping * x)
+
+
+def _hard_instance(rng, n=6, k=4):
+    """Rows and a task pulling hard against each other (weights 1e4, targets of metres per second), so
+    that the minimiser has several joints at their speed limit, as an arm pinned by an obstacle has."""
+    J = rng.normal(size=(6, n)) * 0.5
+    A = rng.normal(size=(k, n)) * 0.5
+    b = rng.normal(size=k) * 6.0
+    w = 1e4 * rng.uniform(0.2, 1.0, size=k)
+    one_sided = rng.uniform(size=k) < 0.75
+    rhs = rng.normal(size=6) * 10.0
+    return A, b, w, one_sided, J, rhs, 2.5e-3
+
+
+def _by_enumeration(A, b, w, one_sided, J, rhs, damping, lo, hi):
+    """The minimiser by brute force: every choice of (each joint at its lower bound, free or at its upper
+    bound) x (each one-sided row counted or not) solved as a linear least-squares problem; the one that
+    satisfies all the optimality conditions (strict convexity: exactly one does)."""
+    import itertools
+    n, best = J.shape[1], None
+    for status in itertools.product((-1, 0, 1), repeat=n):
+        fixed = np.array(status) != 0
+        x0 = np.where(np.array(status) < 0, lo, np.where(np.array(status) > 0, hi, 0.0))
+        for rows in itertools.product((False, True), repeat=int(one_sided.sum())):
+            use = ~one_sided.copy()
+            use[np.flatnonzero(one_sided)] = rows
+            sw = np.sqrt(w[use])
+            M = np.vstack([J, np.sqrt(damping) * np.eye(n), A[use] * sw[:, None]])
+            y = np.concatenate([rhs, np.zeros(n), b[use] * sw]) - M @ x0
+            x = x0.copy()
+            if (~fixed).any():
+                x[~fixed] = np.linalg.lstsq(M[:, ~fixed], y, rcond=None)[0]
+            if np.any(x < lo - 1e-12) or np.any(x > hi + 1e-12):
+                continue
+            violated = A @ x < b
+            if np.any(violated[one_sided] != use[one_sided]):
+                continue
+            _, g = _objective_and_gradient(x, A, b, w, one_sided, J, rhs, damping)
+            tol = 1e-7 * max(1.0, np.abs(g).max())
+            ok = np.where(np.array(status) < 0, g >= -tol, np.where(np.array(status) > 0, g <= tol, np.abs(g) <= tol))
+            if ok.all():
+                best = x
+    return best
+
+
+def test_the_solve_finds_the_minimiser_with_joints_at_their_limits_where_projected_newton_stalled():
+    """Independent oracle: brute-force enumeration of the pieces and bounds. The projected Newton solve this
+    replaced returned, on the states of an approach study (seed 119 mode II: an arm pinned at its speed
+    limits), a command whose objective was 2·10⁴ times the minimum: the repulsion rows were ignored."""
+    from cobot_avoidance.laws import weighted_solve
+
+    rng = np.random.default_rng(7)
+    lo, hi = np.full(6, -np.pi), np.full(6, np.pi)
+    at_bounds = []
+    for _ in range(12):
+        inst = _hard_instance(rng)
+        x, _, bounded = weighted_solve(*inst, lo, hi)
+        ref = _by_enumeration(*inst, lo, hi)
+        assert ref is not None
+        f, _ = _objective_and_gradient(x, *inst)
+        f_ref, _ = _objective_and_gradient(ref, *inst)
+        assert f <= f_ref * (1 + 1e-9) + 1e-9
+        np.testing.assert_allclose(x, ref, atol=1e-6)
+        at_bounds.append(int(np.sum((ref <= lo) | (ref >= hi))))
+    assert max(at_bounds) >= 3 and sum(a >= 2 for a in at_bounds) >= 4  # the instances do pin joints
+
+
+def test_the_solve_meets_the_optimality_conditions_on_many_pinned_instances():
+    """First-order optimality (the projected gradient vanishes) on 300 hard instances, 6 and 7 joints."""
+    from cobot_avoidance.laws import weighted_solve
+
+    rng = np.random.default_rng(11)
+    for i in range(300):
+        n = 6 if i % 2 else 7
+        inst = _hard_instance(rng, n=n, k=int(rng.integers(1, 7)))
+        lo, hi = np.full(n, -np.pi), np.full(n, np.pi)
+        x, _, _ = weighted_solve(*inst, lo, hi)
+        _, g = _objective_and_gradient(x, *inst)
+        scale = max(1.0, np.abs(g).max(), float(np.abs(2 * inst[4].T @ inst[5]).max()))
+        assert np.linalg.norm(x - np.clip(x - g / scale, lo, hi)) <= 1e-7, i

@@ -1902,13 +1902,11 @@ static void active_rows(const Rows *R, int n, const double *x, int *active)
         active[k] = !R->one_sided[k] || dot_n(R->A[k], x, n) < R->b[k];
 }
 
-/* laws.newton_step: the projected Newton step at x for || M q - y ||^2 and half the gradient there,
- * grad = M^T (M x - y); the joints at a bound whose gradient pushes them out are held (step 0), the
- * others solve || M_f s + (M x - y) || (least_squares). */
-static void newton_step(const Stacked *S, const double *x, int n, double qd_max, double *step, double *grad)
+/* laws.newton_step: the Newton step at x for || M q - y ||^2 with the `held` joints fixed (step 0), the
+ * free ones solving || M_f s + (M x - y) || (least_squares), and half the gradient, grad = M^T (M x - y). */
+static void newton_step(const Stacked *S, const double *x, int n, const int *held, double *step, double *grad)
 {
     double resid[STACK_MAX], neg[STACK_MAX];
-    int held[NJ_MAX];
     for (int i = 0; i < S->m; i++) {
         double acc = -S->y[i];
         for (int j = 0; j < n; j++)
@@ -1921,64 +1919,126 @@ static void newton_step(const Stacked *S, const double *x, int n, double qd_max,
         for (int i = 0; i < S->m; i++)
             g += S->M[j][i] * resid[i];
         grad[j] = g;
-        held[j] = (x[j] <= -qd_max && g > 0.0) || (x[j] >= qd_max && g < 0.0);
     }
     least_squares(S, neg, held, n, step);
 }
 
 static double clip(double v, double qd_max) { return v < -qd_max ? -qd_max : (v > qd_max ? qd_max : v); }
 
-/* laws.line_search: Armijo backtracking along clip(x + t step), t = 1, 1/2, ... >= MIN_STEP; the first
- * trial with f <= f(x) + ARMIJO grad_f . (trial - x) replaces x and *f. Returns 0 if none does. */
-static int line_search(const Rows *R, const double *J, int n, const double *rhs, double lam2, double qd_max,
-                       const double *step, const double *grad, double *x, double *f)
+/* laws.feasible_fraction: the largest t in [0, 1] with |x + t step| <= qd_max, and in *block the joint
+ * whose bound stops it (-1: none); the first in index order among equals. */
+static double feasible_fraction(const double *x, const double *step, int n, double qd_max, int *block)
 {
-    double trial[NJ_MAX];
-    for (double t = 1.0; t >= MIN_STEP; t *= 0.5) {
-        double descent = 0.0;
-        for (int j = 0; j < n; j++) {
-            trial[j] = clip(x[j] + t * step[j], qd_max);
-            descent += grad[j] * (trial[j] - x[j]);
+    double t = 1.0;
+    *block = -1;
+    for (int j = 0; j < n; j++) {
+        double r;
+        if (step[j] > 0.0 && x[j] + step[j] > qd_max)
+            r = (qd_max - x[j]) / step[j];
+        else if (step[j] < 0.0 && x[j] + step[j] < -qd_max)
+            r = (-qd_max - x[j]) / step[j];
+        else
+            continue;
+        if (r < t) {
+            t = r;
+            *block = j;
         }
+    }
+    return t > 0.0 ? t : 0.0;
+}
+
+/* laws.release: the held joint whose gradient points most into the box (-1: none, x is the minimiser). */
+static int release(const int *held, const double *x, const double *grad, int n, double qd_max)
+{
+    double best = 0.0;
+    int joint = -1;
+    for (int j = 0; j < n; j++) {
+        if (!held[j])
+            continue;
+        double inward = x[j] <= -qd_max ? -grad[j] : grad[j];
+        if (inward > best) {
+            best = inward;
+            joint = j;
+        }
+    }
+    return joint;
+}
+
+/* laws.line_search: Armijo backtracking along x + t step, t = t_max, t_max/2, ... >= MIN_STEP (clipped
+ * for rounding); the first trial with f <= f(x) + ARMIJO t grad_f . step replaces x, *f and *t. Returns 0
+ * if none does. */
+static int line_search(const Rows *R, const double *J, int n, const double *rhs, double lam2, double qd_max,
+                       const double *step, const double *grad, double t_max, double *x, double *f, double *t_out)
+{
+    double trial[NJ_MAX], slope = 2.0 * dot_n(grad, step, n);
+    for (double t = t_max; t >= MIN_STEP; t *= 0.5) {
+        for (int j = 0; j < n; j++)
+            trial[j] = clip(x[j] + t * step[j], qd_max);
         double f_trial = objective(R, J, n, rhs, lam2, trial);
-        if (f_trial <= *f + ARMIJO * 2.0 * descent) {
+        if (f_trial <= *f + ARMIJO * t * slope) {
             memcpy(x, trial, sizeof(double) * (size_t)n);
             *f = f_trial;
+            *t_out = t;
             return 1;
         }
     }
     return 0;
 }
 
+/* One iteration of weighted_solve's active-set loop on (qd, held, f); returns 0 when the solve is done. */
+static int solve_iteration(const Rows *R, const double *J, int n, const double *rhs, double lam2, double qd_max,
+                           double *qd, int *held, double *f)
+{
+    Stacked S;
+    double step[NJ_MAX], grad[NJ_MAX], top = 0.0, t;
+    int active[ROWS_MAX], block;
+    active_rows(R, n, qd, active);
+    stacked_system(R, active, J, n, rhs, lam2, &S);
+    newton_step(&S, qd, n, held, step, grad);
+    for (int j = 0; j < n; j++)
+        top = fabs(step[j]) > top ? fabs(step[j]) : top;
+    if (top <= NEWTON_TOL) { /* the free joints are optimal: free the held joint the gradient pulls in */
+        int joint = release(held, qd, grad, n, qd_max);
+        if (joint < 0)
+            return 0;
+        held[joint] = 0;
+        return 1;
+    }
+    double t_max = feasible_fraction(qd, step, n, qd_max, &block);
+    if (!line_search(R, J, n, rhs, lam2, qd_max, step, grad, t_max, qd, f, &t))
+        return 0;
+    if (block >= 0 && t == t_max) { /* the bound of `block` stopped the step: hold it there */
+        qd[block] = step[block] > 0.0 ? qd_max : -qd_max;
+        held[block] = 1;
+        *f = objective(R, J, n, rhs, lam2, qd);
+    }
+    return 1;
+}
+
 /*
  * laws.weighted_solve with the bounds |q-dot_j| <= qd_max: the minimiser of
  *   f = sum_eq w (A q - b)^2 + sum_one-sided w max(0, b - A q)^2 + ||J q - rhs||^2 + lam2 ||q||^2
- * by projected Newton iterations with Armijo steps from the equalities' and the task's minimiser,
- * clipped into the box. Writes q-dot; returns whether a bound is active.
+ * by an active-set method on the joint bounds with Newton steps (solve_iteration), from the equalities'
+ * and the task's minimiser clipped into the box, its clipped joints held. Writes q-dot; returns whether a
+ * bound is active.
  */
 static int weighted_solve(const Rows *R, const double *J, int n, const double *rhs, double lam2, double qd_max,
                           double *qd)
 {
     Stacked S;
-    double step[NJ_MAX], grad[NJ_MAX], f;
-    int active[ROWS_MAX], none[NJ_MAX] = {0}, any = 0;
+    double f;
+    int active[ROWS_MAX], none[NJ_MAX] = {0}, held[NJ_MAX], any = 0;
     for (int k = 0; k < R->count; k++)
         active[k] = !R->one_sided[k];
     stacked_system(R, active, J, n, rhs, lam2, &S);
     least_squares(&S, S.y, none, n, qd);
-    for (int j = 0; j < n; j++)
+    for (int j = 0; j < n; j++) {
         qd[j] = clip(qd[j], qd_max);
-    f = objective(R, J, n, rhs, lam2, qd);
-    for (int it = 0; it < NEWTON_ITERATIONS; it++) {
-        active_rows(R, n, qd, active);
-        stacked_system(R, active, J, n, rhs, lam2, &S);
-        newton_step(&S, qd, n, qd_max, step, grad);
-        double top = 0.0;
-        for (int j = 0; j < n; j++)
-            top = fabs(step[j]) > top ? fabs(step[j]) : top;
-        if (top <= NEWTON_TOL || !line_search(R, J, n, rhs, lam2, qd_max, step, grad, qd, &f))
-            break;
+        held[j] = qd[j] <= -qd_max || qd[j] >= qd_max;
     }
+    f = objective(R, J, n, rhs, lam2, qd);
+    for (int it = 0; it < NEWTON_ITERATIONS && solve_iteration(R, J, n, rhs, lam2, qd_max, qd, held, &f); it++)
+        ;
     for (int j = 0; j < n; j++)
         any |= qd[j] <= -qd_max || qd[j] >= qd_max;
     return any;

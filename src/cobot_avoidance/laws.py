@@ -472,31 +472,61 @@ def _objective(x, A, b, w, one_sided, J, task_rhs, damping) -> float:
     return float(w @ (r * r) + e @ e + damping * (x @ x))
 
 
-def newton_step(M: np.ndarray, y: np.ndarray, x: np.ndarray, lo: np.ndarray,
-                hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The projected Newton step at x for ‖M q̇ − y‖² (the rows active at x) and ½∇f there.
+def newton_step(M: np.ndarray, y: np.ndarray, x: np.ndarray, held: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The Newton step at x for ‖M q̇ − y‖² (the rows active at x) with the ``held`` joints fixed, and ½∇f.
 
-    The joints at a bound whose gradient pushes them out are held (step 0); the others take the Newton
-    step −H_ff⁻¹ g_f, H = MᵀM, g = Mᵀ(M x − y), solved as the least-squares problem ‖M_f s + (M x − y)‖
-    (minimum norm where singular, :func:`least_squares`). Returns (step, ½∇f)."""
+    The free joints take the Newton step −H_ff⁻¹ g_f, H = MᵀM, g = Mᵀ(M x − y), solved as the
+    least-squares problem ‖M_f s + (M x − y)‖ (minimum norm where singular, :func:`least_squares`); the
+    held ones stay (step 0). Returns (step, ½∇f)."""
     resid = M @ x - y
     grad = M.T @ resid
-    free = ~(((x <= lo) & (grad > 0.0)) | ((x >= hi) & (grad < 0.0)))
     step = np.zeros_like(x)
+    free = ~held
     step[free] = least_squares(M[:, free], -resid)
     return step, grad
 
 
-def line_search(objective, x: np.ndarray, f: float, step: np.ndarray, grad: np.ndarray, lo: np.ndarray,
-                hi: np.ndarray) -> tuple[np.ndarray, float] | None:
-    """Armijo backtracking along the projected path clip(x + t·step, lo, hi), t = 1, ½, ¼ … ≥ MIN_STEP:
-    the first point with f ≤ f(x) + ARMIJO ∇f·(trial − x), and its f; None if none decreases f enough."""
-    t = 1.0
+def feasible_fraction(x: np.ndarray, step: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[float, int]:
+    """The largest t in [0, 1] with lo <= x + t·step <= hi, and the joint whose bound stops it there
+    (−1: none, t = 1). The first such joint in index order among equals."""
+    t, block = 1.0, -1
+    for j in range(len(x)):
+        if step[j] > 0.0 and x[j] + step[j] > hi[j]:
+            r = (hi[j] - x[j]) / step[j]
+        elif step[j] < 0.0 and x[j] + step[j] < lo[j]:
+            r = (lo[j] - x[j]) / step[j]
+        else:
+            continue
+        if r < t:
+            t, block = r, j
+    return max(t, 0.0), block
+
+
+def release(held: np.ndarray, x: np.ndarray, grad: np.ndarray, lo: np.ndarray) -> int:
+    """The held joint whose gradient points most into the box, to free it (−1: none, so that x, optimal on
+    the free joints, satisfies the optimality conditions of the box: it is the minimiser). At a lower
+    bound f decreases inwards when g_j < 0, at an upper bound when g_j > 0; the first among equals."""
+    best, joint = 0.0, -1
+    for j in range(len(x)):
+        if held[j]:
+            inward = -grad[j] if x[j] <= lo[j] else grad[j]
+            if inward > best:
+                best, joint = inward, j
+    return joint
+
+
+def line_search(objective, x: np.ndarray, f: float, step: np.ndarray, grad: np.ndarray, t_max: float,
+                lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, float, float] | None:
+    """Armijo backtracking along the segment x + t·step, t = t_max, t_max/2, … ≥ MIN_STEP (inside the box:
+    the clip only removes rounding): the first point with f ≤ f(x) + ARMIJO·t·∇f·step, its f and t; None
+    if none decreases f enough."""
+    t = t_max
+    slope = 2.0 * float(grad @ step)
     while t >= MIN_STEP:
         trial = np.clip(x + t * step, lo, hi)
         f_trial = objective(trial)
-        if f_trial <= f + ARMIJO * 2.0 * float(grad @ (trial - x)):
-            return trial, f_trial
+        if f_trial <= f + ARMIJO * t * slope:
+            return trial, f_trial, t
         t *= 0.5
     return None
 
@@ -508,14 +538,19 @@ def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.nd
     + λ²‖q̇‖² subject to lo <= q̇ <= hi (per joint), its repulsive part, and whether a bound is active.
 
     f is strictly convex (λ > 0 or J full rank) and piecewise quadratic with a continuous gradient, so
-    the minimiser over the box is unique and continuous in the data. It is found by projected Newton
-    iterations (Bertsekas, SIAM J. Control Optim. 20(2), 1982) from the minimiser of the equality rows
-    and the task, clipped into the box: at each iterate, the one-sided rows that are violated count as
-    equalities (:func:`stacked_system`), the Newton step holds the joints a bound stops
-    (:func:`newton_step`), and an Armijo backtracking line search along the projected path
-    (:func:`line_search`) guarantees that f decreases (an active-set method without it can cycle). The
-    repulsive part, for diagnostics, is the unconstrained solution with the task's target set to zero
-    for the final rows. The compiled step mirrors each of these functions.
+    the minimiser over the box is unique and continuous in the data. It is found by a primal active-set
+    method on the joint bounds (Nocedal & Wright, Numerical Optimization, 2nd ed., 2006, sec. 16.5) with
+    Newton steps on the pieces of f: from the minimiser of the equality rows and the task, clipped into
+    the box, with the joints it clipped held at their bounds, each iteration takes the Newton step of the
+    free joints with the one-sided rows violated at x counted as equalities (:func:`stacked_system`,
+    :func:`newton_step`), as far as the box allows (:func:`feasible_fraction`), with an Armijo line
+    search (:func:`line_search`; f decreases at every step, so it cannot cycle); a joint whose bound stops
+    the full step is held there; when the free joints are optimal (step <= NEWTON_TOL) the held joint
+    whose gradient points most into the box is freed (:func:`release`), and when there is none x is the
+    minimiser. (A projected Newton method, which this replaced, can stall where the projection turns its
+    step uphill, and then returned a command far from the minimiser.) The repulsive part, for diagnostics,
+    is the unconstrained solution with the task's target set to zero for the final rows. The compiled
+    step mirrors each of these functions.
     """
     n = J.shape[1]
     lo = np.full(n, -np.inf) if lo is None else lo
@@ -527,15 +562,25 @@ def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.nd
 
     x = np.clip(least_squares(*stacked_system(A, b, w, eq, J, task_rhs, damping)), lo, hi)
     f = objective(x)
+    held = (x <= lo) | (x >= hi)
     for _ in range(NEWTON_ITERATIONS):
         M, y = stacked_system(A, b, w, eq | (A @ x < b), J, task_rhs, damping)
-        step, grad = newton_step(M, y, x, lo, hi)
+        step, grad = newton_step(M, y, x, held)
         if np.abs(step).max(initial=0.0) <= NEWTON_TOL:
-            break
-        found = line_search(objective, x, f, step, grad, lo, hi)
+            joint = release(held, x, grad, lo)
+            if joint < 0:
+                break
+            held[joint] = False
+            continue
+        t_max, block = feasible_fraction(x, step, lo, hi)
+        found = line_search(objective, x, f, step, grad, t_max, lo, hi)
         if found is None:
             break
-        x, f = found
+        x, f, t = found
+        if block >= 0 and t == t_max:  # the bound of `block` stopped the step: hold it there
+            x[block] = hi[block] if step[block] > 0.0 else lo[block]
+            held[block] = True
+            f = objective(x)
     M, y = stacked_system(A, b, w, eq | (A @ x < b), J, np.zeros_like(task_rhs), damping)
     return x, least_squares(M, y), bool(np.any((x <= lo) | (x >= hi)))
 

@@ -92,12 +92,13 @@ PRIORITY_WEIGHT = 1e4
 #: ones of largest activation a_v, ties broken by the segment-major order (segment, then obstacle
 #: index), kept in that order. A static capacity for the compiled step; a point cloud engages many.
 SMOOTH_MAX_PAIRS = 64
-#: The smooth law's solve (projected Newton, :func:`cobot_avoidance.laws.weighted_solve`): most
-#: iterations (on the tested scenes it stops within 2-6; if reached, the last iterate, feasible and never
-#: worse than the start, is used); steps below NEWTON_TOL [rad/s] end it; the Armijo sufficient-decrease
-#: constant; the smallest step fraction the line search tries.
+#: The smooth law's solve (an active-set method on the joint bounds with Newton steps,
+#: :func:`cobot_avoidance.laws.weighted_solve`): most iterations (on the tested scenes it stops within
+#: 2-6, up to ~20 with several joints at their speed limit; if reached, the last iterate, feasible and
+#: never worse than the start, is used); a Newton step below NEWTON_TOL [rad/s] means the free joints are
+#: optimal; the Armijo sufficient-decrease constant; the smallest step fraction the line search tries.
 NEWTON_ITERATIONS = 50
-NEWTON_TOL = 1e-12
+NEWTON_TOL = 1e-9
 ARMIJO = 1e-4
 MIN_STEP = 1.0 / 2**30
 #: The smooth law's least-squares systems: singular values below this fraction of the largest are
