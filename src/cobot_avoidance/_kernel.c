@@ -620,6 +620,8 @@ typedef struct {
     int spheres;                       /* b is a and vb is va: the point-segment fast path */
     const double *bc, *bR, *bh, *bv, *bw; /* boxes: centres K x 3, rotations K x 9 (row-major), half extents,
                                             velocities, angular velocities K x 3 */
+    Py_ssize_t nb, n_order;               /* a cloud's index (clouds.CloudIndex): nb blocks, 0 if none */
+    const double *blocks, *order;         /* nb x BLOCK_FIELDS, the capsules block by block (M) */
 } ObstacleSet;
 
 /* Segment-segment closest points (geometry.segment_segment_distances, Ericson 5.1.9, with the
@@ -872,7 +874,7 @@ SCAN_INLINE void search_update(Search *st, const Segments *sg, int s, Py_ssize_t
     double d = dist - ro - lr;
     if (d < st->clearance)
         st->clearance = d;
-    if (sg->movable[s] && d < st->best) {
+    if (sg->movable[s] && (d < st->best || (d == st->best && (m < st->obstacle || (m == st->obstacle && s < st->segment))))) {
         st->best = d;
         st->segment = s;
         st->obstacle = m;
@@ -922,7 +924,7 @@ SCAN_INLINE int box_far_apart(const Segments *sg, int s, const double *c, double
 }
 
 /* Centre and half length of capsule m's core (a sphere: its centre, 0), for far_apart. */
-static void capsule_bound(const ObstacleSet *o, Py_ssize_t m, double *c, double *half)
+SCAN_INLINE void capsule_bound(const ObstacleSet *o, Py_ssize_t m, double *c, double *half)
 {
     const double *pa = o->a + 3 * m, *pb = o->b + 3 * m;
     if (o->spheres) {
@@ -1468,6 +1470,95 @@ static void candidate(const Step *st, Strongest *h, int s, Py_ssize_t m, double 
         keep_strongest(h, &c);
 }
 
+/* Capsule m's pairs with every segment, for closest_pair: the search and, with `h`, the smooth law's
+ * candidates. `slack` [m] widens the bounds of both (cloud_pairs, which visits capsules out of order). */
+SCAN_INLINE void capsule_pairs(const Step *st, Strongest *h, Search *se, Py_ssize_t m, double slack)
+{
+    const ObstacleSet *o = st->obs;
+    const Segments *sg = &st->sg;
+    const double *pa = o->a + 3 * m, *pb = o->b + 3 * m, ro = o->r[m], *link_r = st->link_r;
+    double c[3], half, x, t, dist;
+    capsule_bound(o, m, c, &half);
+    for (int s = 0; s < st->ch->ns; s++) {
+        double limit = search_limit(se, sg->movable[s], ro, link_r[s]) + slack;
+        double reach = st->prm->r_sup + ro + link_r[s] + slack;
+        int collect = h && sg->movable[s];
+        double bound = collect && reach > limit ? reach : limit; /* dist >= 0 here */
+        if (!(bound > 0.0) || far_apart(sg, s, c, half, bound))
+            continue;
+        dist = o->spheres ? segment_point(sg, s, pa, &x) : segment_segment(sg->a[s], sg->dl[s], sg->len2[s], pa, pb, &x, &t);
+        search_update(se, sg, s, m, dist, limit, ro, link_r[s], x);
+        if (collect)
+            candidate(st, h, s, m, dist - ro - link_r[s], x);
+    }
+}
+
+/* ----------------------------------------------------------------------------------------------
+ * A cloud's blocks (clouds.CloudIndex): closest_pair's capsule pass without touching the far points
+ *
+ * obstacles.Obstacles.from_points groups a large cloud's points by voxel once, when it is built: block b
+ * has a centre c_b and a radius R_b >= |c_m - c_b| + half_m + r_m for each of its members m (the index
+ * holds them block by block, in `order`). For segment s, every member's d_o = |core_m - segment s| -
+ * r_m - r_s >= |c_b - segment s| - R_b - r_s (a distance to a set is 1-Lipschitz), so a block whose bound
+ * exceeds the best pair's d_o (>= the clearance) and, while the smooth law collects pairs, r_sup, cannot
+ * change the search and is skipped whole. The nearest block is searched first, which brings the best
+ * pair's d_o down before the others are judged. The points are visited out of index order: the pairs'
+ * bounds are widened by CLOUD_SLACK and search_update breaks exact ties by index, so the result is that
+ * of the plain pass over every point, in order.
+ * -------------------------------------------------------------------------------------------- */
+
+#define CLOUD_SLACK 1e-9 /* [m], beyond the rounding of the bounds (the index inflates R_b for its own) */
+#define BLOCK_FIELDS 6   /* centre (3), R_b [m], first position in `order`, count */
+
+/* Block b's lower bound of d_o over its members and every segment (the base included). */
+static double block_bound(const Step *st, Py_ssize_t b)
+{
+    const double *blk = st->obs->blocks + BLOCK_FIELDS * b;
+    double x, v = INFINITY;
+    for (int s = 0; s < st->ch->ns; s++) {
+        double d = segment_point(&st->sg, s, blk, &x) - st->link_r[s];
+        v = d < v ? d : v;
+    }
+    return v - blk[3];
+}
+
+/* Block b's members through capsule_pairs, unless its bound exceeds what could change the search. */
+static void block_pairs(const Step *st, Strongest *h, Search *se, Py_ssize_t b, double bound)
+{
+    double above = h && st->prm->r_sup > se->best ? st->prm->r_sup : se->best;
+    if (bound > above + CLOUD_SLACK)
+        return;
+    const double *blk = st->obs->blocks + BLOCK_FIELDS * b;
+    const Py_ssize_t first = (Py_ssize_t)blk[4], count = (Py_ssize_t)blk[5];
+    for (Py_ssize_t k = first; k < first + count; k++) {
+        Py_ssize_t m = (Py_ssize_t)st->obs->order[k];
+        if (m >= 0 && m < st->obs->M) /* (a malformed order: never read out of bounds) */
+            capsule_pairs(st, h, se, m, CLOUD_SLACK);
+    }
+}
+
+/* closest_pair's capsule pass over a cloud's blocks: the nearest block, then the others. */
+static void cloud_pairs(const Step *st, Strongest *h, Search *se)
+{
+    const Py_ssize_t nb = st->obs->nb;
+    double *bound = PyMem_RawMalloc(sizeof(double) * (size_t)nb);
+    Py_ssize_t nearest = 0;
+    if (bound == NULL) { /* (no memory: every block, in order) */
+        for (Py_ssize_t b = 0; b < nb; b++)
+            block_pairs(st, h, se, b, -INFINITY);
+        return;
+    }
+    for (Py_ssize_t b = 0; b < nb; b++) {
+        bound[b] = block_bound(st, b);
+        nearest = bound[b] < bound[nearest] ? b : nearest;
+    }
+    block_pairs(st, h, se, nearest, bound[nearest]);
+    for (Py_ssize_t b = 0; b < nb; b++)
+        if (b != nearest)
+            block_pairs(st, h, se, b, bound[b]);
+    PyMem_RawFree(bound);
+}
+
 /* The boxes' pairs of controller._pairs that closest_pair left: those whose lower bound (the distance
  * from the box's circumscribed ball) is beyond r_min, which the heap can prove out before their exact
  * distance once it holds pairs as strong as any of these can be (cannot_enter). */
@@ -1523,22 +1614,11 @@ static void closest_pair(const Step *st, Strongest *h, Pair *pair)
     Search se = {INFINITY, INFINITY, 0.0, -1, -1};
     if (h)
         h->count = 0;
-    for (Py_ssize_t m = 0; m < o->M; m++) {
-        const double *pa = o->a + 3 * m, *pb = o->b + 3 * m, ro = o->r[m];
-        double c[3], half, x, t, dist;
-        capsule_bound(o, m, c, &half);
-        for (int s = 0; s < st->ch->ns; s++) {
-            double limit = search_limit(&se, sg->movable[s], ro, link_r[s]), reach = st->prm->r_sup + ro + link_r[s];
-            int collect = h && sg->movable[s];
-            double bound = collect && reach > limit ? reach : limit; /* dist >= 0 here */
-            if (!(bound > 0.0) || far_apart(sg, s, c, half, bound))
-                continue;
-            dist = o->spheres ? segment_point(sg, s, pa, &x) : segment_segment(sg->a[s], sg->dl[s], sg->len2[s], pa, pb, &x, &t);
-            search_update(&se, sg, s, m, dist, limit, ro, link_r[s], x);
-            if (collect)
-                candidate(st, h, s, m, dist - ro - link_r[s], x);
-        }
-    }
+    if (o->nb > 0)
+        cloud_pairs(st, h, &se);
+    else
+        for (Py_ssize_t m = 0; m < o->M; m++)
+            capsule_pairs(st, h, &se, m, 0.0);
     for (Py_ssize_t kb = 0; kb < o->K; kb++) {
         const double *bc = o->bc + 3 * kb, *bR = o->bR + 9 * kb, *hh = o->bh + 3 * kb;
         double half = sqrt(dot3(hh, hh)), x, w[3], n[3];
@@ -2147,7 +2227,7 @@ static double *array_data(PyObject *obj, Py_ssize_t n, int writable, const char 
 
 enum {
     A_CHAIN, A_PRM, A_LINK_R, A_Q, A_PD, A_RD, A_VD, A_WD, A_CAP_A, A_CAP_B, A_CAP_VA, A_CAP_VB, A_CAP_R,
-    A_BOX_C, A_BOX_R, A_BOX_H, A_BOX_V, A_BOX_W, A_QDD_MAX, A_QDDD_MAX, A_JOINT_RANGE, A_LAST, A_OUT, N_ARRAYS
+    A_BOX_C, A_BOX_R, A_BOX_H, A_BOX_V, A_BOX_W, A_CLOUD_BLOCKS, A_CLOUD_ORDER, A_QDD_MAX, A_QDDD_MAX, A_JOINT_RANGE, A_LAST, A_OUT, N_ARRAYS
 };
 #define N_FLAGS 6
 
@@ -2158,10 +2238,11 @@ static int read_args(PyObject *const *argv, Py_ssize_t argc, double **ptr, Py_ss
                                           "target.linear_velocity", "target.angular_velocity", "obstacles.positions",
                                           "obstacles.ends", "obstacles.velocities", "obstacles.end_velocities",
                                           "obstacles.radii", "boxes.centres", "boxes.rotations", "boxes.half_extents",
-                                          "boxes.velocities", "boxes.angular_velocities", "qdd_max", "qddd_max",
+                                          "boxes.velocities", "boxes.angular_velocities", "cloud.blocks", "cloud.order",
+                                          "qdd_max", "qddd_max",
                                           "joint_range", "last_out", "out"};
     Py_ssize_t sizes[N_ARRAYS] = {-1, PRM_SIZE, -1, -1, 3, 9, 3, 3, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1,
-                                  -1, OUT_SIZE, OUT_SIZE};
+                                  -1, -1, -1, OUT_SIZE, OUT_SIZE};
     if (argc != N_ARRAYS + N_FLAGS) {
         PyErr_Format(PyExc_TypeError, "step() takes %d arguments", N_ARRAYS + N_FLAGS);
         return -1;
@@ -2178,6 +2259,26 @@ static int read_args(PyObject *const *argv, Py_ssize_t argc, double **ptr, Py_ss
     return 0;
 }
 
+/* Whether the index fits the capsules it came with: read-only arrays (so unchanged since it was built),
+ * `order` one entry per capsule, and blocks that cover it in turn. */
+static int cloud_index_valid(PyObject *const *argv, const ObstacleSet *o)
+{
+    static const int frozen[] = {A_CAP_A, A_CAP_B, A_CAP_R, A_CLOUD_BLOCKS, A_CLOUD_ORDER};
+    if (o->nb == 0 || o->n_order != o->M)
+        return 0;
+    for (size_t i = 0; i < sizeof(frozen) / sizeof(frozen[0]); i++)
+        if (PyArray_ISWRITEABLE((PyArrayObject *)argv[frozen[i]]))
+            return 0;
+    double next = 0.0;
+    for (Py_ssize_t b = 0; b < o->nb; b++) {
+        const double *blk = o->blocks + BLOCK_FIELDS * b;
+        if (blk[4] != next || !(blk[5] >= 1.0))
+            return 0;
+        next += blk[5];
+    }
+    return next == (double)o->M;
+}
+
 /* The obstacle set of step()'s arrays, its sizes checked against the radii (M) and the box centres (K);
  * -1 with a Python exception. */
 static int parse_obstacles(PyObject *const *argv, double *const *ptr, const Py_ssize_t *len, ObstacleSet *obs)
@@ -2185,6 +2286,12 @@ static int parse_obstacles(PyObject *const *argv, double *const *ptr, const Py_s
     ObstacleSet o = {len[A_CAP_R], len[A_BOX_C] / 3, ptr[A_CAP_A], ptr[A_CAP_B], ptr[A_CAP_VA], ptr[A_CAP_VB],
                      ptr[A_CAP_R], 0, ptr[A_BOX_C], ptr[A_BOX_R], ptr[A_BOX_H], ptr[A_BOX_V], ptr[A_BOX_W]};
     o.spheres = argv[A_CAP_B] == argv[A_CAP_A] && argv[A_CAP_VB] == argv[A_CAP_VA];
+    o.nb = len[A_CLOUD_BLOCKS] / BLOCK_FIELDS;
+    o.n_order = len[A_CLOUD_ORDER];
+    o.blocks = ptr[A_CLOUD_BLOCKS];
+    o.order = ptr[A_CLOUD_ORDER];
+    if (len[A_CLOUD_BLOCKS] % BLOCK_FIELDS != 0 || !cloud_index_valid(argv, &o))
+        o.nb = 0; /* no index, or not this cloud's: every capsule, in order (the same result) */
     *obs = o;
     const Py_ssize_t M = o.M, K = o.K;
     if (len[A_CAP_A] != 3 * M || len[A_CAP_B] != 3 * M || len[A_CAP_VA] != 3 * M || len[A_CAP_VB] != 3 * M
@@ -2292,8 +2399,9 @@ static void pack_nonfinite(double *out, int nonfinite)
 static int obstacle_set_flags(const ObstacleSet *o)
 {
     const Py_ssize_t M = o->M, K = o->K;
+    const Py_ssize_t Mb = o->spheres ? 0 : M; /* b and vb are a and va: read once */
     const double *arrays[10] = {o->a, o->b, o->va, o->vb, o->r, o->bc, o->bR, o->bh, o->bv, o->bw};
-    const Py_ssize_t lengths[10] = {3 * M, 3 * M, 3 * M, 3 * M, M, 3 * K, 9 * K, 3 * K, 3 * K, 3 * K};
+    const Py_ssize_t lengths[10] = {3 * M, 3 * Mb, 3 * M, 3 * Mb, M, 3 * K, 9 * K, 3 * K, 3 * K, 3 * K};
     return obstacle_flags(arrays, lengths, 10, o->r, M);
 }
 
@@ -2386,8 +2494,11 @@ static void step(Step *st, double *out)
 
 /*
  * step(chain, prm, link_r, q, p_d, R_d, v_d, w_d, cap_a, cap_b, cap_va, cap_vb, cap_r, box_c, box_R, box_h,
- *      box_v, box_w, qdd_max, qddd_max, joint_range, last_out, out, mode, avoidance, relative, scale, law, limits)
+ *      box_v, box_w, cloud_blocks, cloud_order, qdd_max, qddd_max, joint_range, last_out, out, mode, avoidance,
+ *      relative, scale, law, limits)
  * Capsules (M): ends a, b (M x 3; b may be the same array as a: spheres), their velocities, radii (M);
+ * cloud_blocks, cloud_order: the capsules' clouds.CloudIndex (empty: none; used only while it and the
+ * capsules' arrays are read-only, see cloud_pairs);
  * boxes (K): obstacles.BoxSet's centres, rotations (K x 3 x 3), half extents, velocities, angular
  * velocities, read in place; qdd_max, qddd_max: the joints' acceleration and jerk limits (nj each, inf:
  * none); joint_range: the joints' lower and upper position limits and braking decelerations (nj each,

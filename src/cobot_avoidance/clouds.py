@@ -15,6 +15,7 @@ Units: m, m/s.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,64 @@ from .errors import InputError
 #: Most points one cloud file may hold, and all of a scenario's clouds together (before any voxel
 #: downsampling): 10⁶ points are 24 MB as float64, ten frames of a 10⁵-point camera.
 MAX_POINTS = 1_000_000
+
+#: Clouds of at least this many points get a :class:`CloudIndex` (below, the compiled step's plain pass
+#: over every point is as fast).
+INDEX_MIN_POINTS = 4096
+#: Points per occupied voxel the index aims at (the voxel's side follows from the cloud's bounding box).
+INDEX_POINTS_PER_BLOCK = 4
+
+
+@dataclass(frozen=True)
+class CloudIndex:
+    """A cloud's points grouped by voxel, for the compiled step to skip the groups far from the arm.
+
+    Built once per cloud by :meth:`~cobot_avoidance.obstacles.Obstacles.from_points` (with the cloud's
+    arrays made read-only, so that it stays true); the step uses it only while those arrays are
+    read-only, and its result is the same with or without it (``_kernel.c``, ``cloud_pairs``).
+
+    Attributes:
+        blocks: (B, 6) per occupied voxel: its centre c_b (3, in [m]), a radius R_b in [m]
+            with |c_m − c_b| + r_m <= R_b for each of its points m (rounding included), the position
+            of its first point in ``order`` and its number of points.
+        order: (P,) the point indices, voxel by voxel (float64, exact).
+    """
+
+    blocks: np.ndarray
+    order: np.ndarray
+
+
+def cloud_index(points: np.ndarray, radii: np.ndarray) -> CloudIndex | None:
+    """The :class:`CloudIndex` of finite (P, 3) points with radii (P,) in [m]; ``None`` below
+    :data:`INDEX_MIN_POINTS` points."""
+    n = points.shape[0]
+    if n < INDEX_MIN_POINTS:
+        return None
+    lo = np.array([points[:, i].min() for i in range(3)])  # (per column: faster than axis=0)
+    hi = np.array([points[:, i].max() for i in range(3)])
+    span = np.maximum(hi - lo, 1e-9)
+    side = max(float(np.cbrt(np.prod(span) * INDEX_POINTS_PER_BLOCK / n)), float(span.max()) / 2.0**20)
+    shape = np.floor(span / side).astype(np.int64) + 1
+    t = points - lo
+    t *= 1.0 / side  # the points in voxel units, >= 0
+    cells = t.astype(np.int64)
+    np.minimum(cells, shape - 1, out=cells)
+    keys = (cells[:, 0] * shape[1] + cells[:, 1]) * shape[2] + cells[:, 2]  # row-major, < 2^61 by the side
+    order = np.argsort(keys)  # (any order within a voxel: the step breaks exact ties by index)
+    keys = keys[order]
+    first = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
+    count = np.diff(np.r_[first, n])
+    centre = lo + (cells[order[first]] + 0.5) * side  # the voxels' centres
+    t -= cells
+    t -= 0.5  # each point from its voxel's centre, in voxel units
+    reach = np.sqrt(np.einsum("ij,ij->i", t, t)) * side + radii
+    scale = float(np.abs(points).max()) + float(radii.max())
+    radius = np.maximum.reduceat(reach[order], first) * (1.0 + 1e-12) + 1e-12 * scale  # above the rounding
+    blocks = np.column_stack([centre, radius, first.astype(float), count.astype(float)])
+    order = order.astype(float)
+    for a in (blocks, order):
+        a.setflags(write=False)
+    return CloudIndex(blocks, order)
 
 
 def voxel_downsample(points, voxel: float, velocities=None) -> tuple[np.ndarray, np.ndarray | None]:
@@ -126,9 +185,9 @@ def _finite_points(values, field: str, unit: str) -> np.ndarray:
     if a.ndim != 2 or a.shape[1] != 3:
         hint = " (transposed? one row per point)" if a.ndim == 2 and a.shape[0] == 3 else ""
         raise InputError(field, f"has shape {a.shape}{hint}", f"a (P, 3) array in {unit}")
-    bad = ~np.isfinite(a).all(axis=1)
-    if bad.any():
-        raise InputError(f"{field}[{int(np.argmax(bad))}]", "holds NaN or inf", f"finite values in {unit}")
+    if not np.isfinite(a).all():
+        raise InputError(f"{field}[{int(np.argmax(~np.isfinite(a).all(axis=1)))}]", "holds NaN or inf",
+                         f"finite values in {unit}")
     return np.ascontiguousarray(a)
 
 

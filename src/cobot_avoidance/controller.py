@@ -506,12 +506,14 @@ class Controller:
             bx = obstacles.boxes
             boxes = _NO_BOXES if bx is None else (bx.centres, bx.rotations, bx.half_extents, bx.velocities,
                                                    bx.angular_velocities)
+            cloud = obstacles.index
+            index = _NO_INDEX if cloud is None else (cloud.blocks, cloud.order)  # (clouds.CloudIndex)
             try:
                 self._kernel_step(self._chain, self._prm, self._link_r, q, target.position, target.rotation,
                                   target.linear_velocity, target.angular_velocity, obstacles.positions, obstacles.b,
-                                  obstacles.velocities, obstacles.vb, obstacles.radii, *boxes, self._qdd_max,
-                                  self._qddd_max, self._joint_range, self._last, out, mode, avoid, relative, scale,
-                                  law, limits_on)
+                                  obstacles.velocities, obstacles.vb, obstacles.radii, *boxes, *index,
+                                  self._qdd_max, self._qddd_max, self._joint_range, self._last, out, mode, avoid,
+                                  relative, scale, law, limits_on)
             except TypeError:  # not float64 / not contiguous / wrong size: convert, validate, retry
                 args = _as_kernel_args((q, target.position, target.rotation, target.linear_velocity,
                                         target.angular_velocity, obstacles.positions, obstacles.velocities,
@@ -520,8 +522,8 @@ class Controller:
                     np.ascontiguousarray(obstacles.b, float), np.ascontiguousarray(obstacles.vb, float))
                 boxes = tuple(np.ascontiguousarray(a, dtype=float) for a in boxes)
                 self._kernel_step(self._chain, self._prm, self._link_r, *args[:6], b, args[6], vb, args[7], *boxes,
-                                  self._qdd_max, self._qddd_max, self._joint_range, self._last, out, mode, avoid,
-                                  relative, scale, law, limits_on)
+                                  *_NO_INDEX, self._qdd_max, self._qddd_max, self._joint_range, self._last, out, mode,
+                                  avoid, relative, scale, law, limits_on)
             self.last_repulsion = None
             out[OUT_SPEED_SCALE], out[OUT_SSM_GAP] = 1.0, np.inf  # no monitoring in the kernel
             if self._hybrid:
@@ -892,7 +894,8 @@ def _as_kernel_args(args, nv: int):
 _ONES = np.ones(layout.NJ_MAX)
 _ONES.setflags(write=False)
 _NO_BOXES = (np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)))
-for _a in _NO_BOXES:
+_NO_INDEX = (np.zeros((0, 6)), np.zeros(0))  # no clouds.CloudIndex
+for _a in (*_NO_BOXES, *_NO_INDEX):
     _a.setflags(write=False)
 
 #: Laws the compiled step implements (declared in layout.py; the kernel's law code is the index).

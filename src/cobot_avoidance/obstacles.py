@@ -22,12 +22,15 @@ a new group in :func:`Obstacles.groups`; the controller and the laws do not chan
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
-from typing import Protocol
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from .errors import InputError
+
+if TYPE_CHECKING:
+    from .clouds import CloudIndex
 from .geometry import segment_box_distance, segment_segment_distances
 
 
@@ -149,6 +152,9 @@ class Obstacles:
         boxes: The boxes (``None``: none).
         kinds: One label per obstacle, capsules then boxes (``"sphere"``, ``"capsule"``, ``"box"``,
             ``"human:<body region>"``...); ``None``: spheres and boxes.
+        index: A large cloud's :class:`~cobot_avoidance.clouds.CloudIndex`, built by :meth:`from_points`
+            (which makes the arrays read-only); ``None`` otherwise. It only saves the compiled step
+            work: its result is the same without it.
 
     Build it with :meth:`from_arrays` (spheres), :meth:`capsules`, :meth:`of` (any shapes) or
     :meth:`from_points`; these check shapes and values. The plain constructor only checks shapes (the
@@ -163,6 +169,7 @@ class Obstacles:
     end_velocities: np.ndarray | None = None
     boxes: BoxSet | None = None
     kinds: tuple[str, ...] | None = None
+    index: "CloudIndex | None" = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         p, v, r = self.positions, self.velocities, self.radii
@@ -216,6 +223,10 @@ class Obstacles:
             velocities: (P, 3) per point, one (3,) for the whole cloud, or ``None`` (at rest), in [m/s].
             stamp: Measurement time, in [s] (see the class).
 
+        The arrays are copies, read-only; a cloud of :data:`~cobot_avoidance.clouds.INDEX_MIN_POINTS`
+        points or more is also grouped by voxel (:class:`~cobot_avoidance.clouds.CloudIndex`, a few ms
+        per 10⁵ points, once), which lets the compiled step skip the groups far from the arm.
+
         Thin a large cloud with :func:`cobot_avoidance.clouds.voxel_downsample` first. Unlike
         :meth:`from_arrays` (a sensor's obstacles, where NaN is a fault the controller answers with a
         protective stop), a cloud with NaN or inf is refused here.
@@ -224,7 +235,7 @@ class Obstacles:
             InputError: on a shape that is not (P, 3), velocities of another shape, non-finite values, or
                 a radius that is not one finite number >= 0.
         """
-        from .clouds import _finite_points
+        from .clouds import _finite_points, cloud_index
 
         p = _finite_points(points, "points", "m")
         if velocities is None:
@@ -248,7 +259,10 @@ class Obstacles:
             raise InputError("radius", f"must be a number, got {type(radius).__name__}", "one radius >= 0 m") from None
         if not (r >= 0.0 and np.isfinite(r)):
             raise InputError("radius", f"must be finite and >= 0, got {r:g}", "one radius >= 0 m")
-        return cls(p, v, np.full(p.shape[0], r), _stamp(stamp))
+        p, v, radii = np.array(p, dtype=float), np.array(v, dtype=float), np.full(p.shape[0], r)
+        for a in (p, v, radii):
+            a.setflags(write=False)
+        return cls(p, v, radii, _stamp(stamp), index=cloud_index(p, radii))
 
     @classmethod
     def capsules(cls, a, b, radii, velocity_a=None, velocity_b=None, kinds: Sequence[str] | None = None,
@@ -369,7 +383,7 @@ class Obstacles:
 
     def with_stamp(self, stamp: float | None) -> "Obstacles":
         return Obstacles(self.positions, self.velocities, self.radii, stamp, self.ends, self.end_velocities,
-                         self.boxes, self.kinds)
+                         self.boxes, self.kinds, self.index)
 
     def __add__(self, other: "Obstacles") -> "Obstacles":
         """Both sets in one (capsules of both, then boxes of both); the stamp of the older set."""
