@@ -5,7 +5,9 @@ them inside the influence radius, moving towards a link at 0.25 m/s; the others 
 nearest link axis), given to the controller as a cloud: ``Obstacles.from_points`` of their centres,
 radius and velocities. One ``Controller(robot, Params.preset("paper"), mode).step`` per round, the
 compiled kernel (the default backend); the obstacle set is built once, outside the timing, as a
-camera driver would build it once per frame.
+camera driver would build it once per frame. Building it (``from_points``: the checks, read-only
+copies and the voxel index the step uses to skip far points, ``clouds.CloudIndex``) is timed apart
+(``test_cloud_build``): a frame's cost, shared by the steps until the next frame.
 """
 
 import pytest
@@ -20,6 +22,21 @@ N_POINTS = 100_000
 def cloud(robot, q0, params):
     scene = make_scene(robot, q0, N_POINTS, params)
     return Obstacles.from_points(scene.positions, OBSTACLE_RADIUS, scene.velocities)
+
+
+@pytest.fixture(scope="module")
+def cloud_arrays(robot, q0, params):
+    scene = make_scene(robot, q0, N_POINTS, params)
+    return scene.positions.copy(), scene.velocities.copy()
+
+
+def test_cloud_build(bench, cloud_arrays):
+    points, velocities = cloud_arrays
+    built = Obstacles.from_points(points, OBSTACLE_RADIUS, velocities)
+    assert built.index is not None and len(built) == N_POINTS
+    bench.benchmark.group = f"cloud build N={N_POINTS}"
+    bench.measure(lambda: Obstacles.from_points(points, OBSTACLE_RADIUS, velocities), kind="cloud-build",
+                  case=f"cloud build N={N_POINTS}", n_obstacles=N_POINTS, blocks=int(built.index.blocks.shape[0]))
 
 
 @pytest.mark.parametrize("mode", MODES)
