@@ -105,3 +105,47 @@ def test_kernel_matches_numpy_without_damping_at_singularities(ur5, mode):
         b = Controller(ur5, params, mode, backend="numpy").step(q, target, obstacles)
         assert np.all(np.isfinite(a.qd)) and np.all(np.abs(a.qd) <= np.pi)
         np.testing.assert_allclose(a.qd, b.qd, atol=1e-7)
+
+
+# -- an exact tie between two segments in one box (issue 13 review) ---------------------------------
+
+UR10_TIE = dict(
+    q=[-3.4240729824672838, -6.264275330680807, -1.1966446783530706, 6.266968377769555, -1.2890210767036596,
+       -6.241467460051133],
+    centre=[-0.797731711723779, 0.014456321464775178, 0.5137300849764656],
+    rotation=[[-0.4833224202976143, -0.10211222563582441, -0.8694668086898745],
+              [-0.037255695097256826, -0.9898753043235333, 0.13696311574001324],
+              [-0.8746493304293308, 0.09858993491270042, 0.47462466593449737]],
+    half=[0.07844489373029911, 0.25882053804860483, 0.25828263532300866],
+)
+
+
+def test_a_box_crossed_by_two_segments_is_a_tie_either_backend_may_break():
+    """Segments 4 and 7 of the UR10 both cross the mid-plane x = 0 of a box's thin axis inside the box,
+    so both are at its deepest penetration, d_o = −h_x: a tie of the argmin that eqs. (6)–(8) leave
+    open. The backends' distances differ by an ulp (−h_x + |x| rounding), so each may take the other
+    segment, and the paper law, which acts on its one pair, then commands differently (1.4 rad/s
+    here). Either is the law; what must hold is checked: the hand-computed tie, and both backends at
+    −h_x with one of the two segments and every field that does not follow the pair equal."""
+    from cobot_avoidance import Robot
+    from cobot_avoidance.controller import OUT_CLEARANCE, OUT_DISTANCE, OUT_EE_POS, OUT_ERROR
+    from cobot_avoidance.obstacles import BoxSet
+
+    robot = Robot.load("ur10")
+    s = UR10_TIE
+    q, c, R, h = (np.array(s[k]) for k in ("q", "centre", "rotation", "half"))
+    pts = robot.kinematics(q).points
+    sa, sb = robot.segment_endpoints
+    for k in (4, 7):  # the oracle: each crosses x = 0 (box frame) within the box's y-z extent
+        a, b = R.T @ (pts[sa[k]] - c), R.T @ (pts[sb[k]] - c)
+        t = a[0] / (a[0] - b[0])
+        assert 0.0 <= t <= 1.0 and np.all(np.abs((a + t * (b - a))[1:]) < h[1:] - h[0])
+    none, still = np.zeros((0, 3)), np.zeros((1, 3))
+    box = Obstacles(none, none, np.zeros(0), boxes=BoxSet(c[None], R[None], h[None], still, still))
+    pose = robot.ee_pose(q)
+    target = Target.hold(pose.translation.copy(), pose.rotation.copy())
+    res = {b: Controller(robot, Params(), "II", backend=b).step(q, target, box) for b in ("kernel", "numpy")}
+    for r in res.values():
+        assert r.pair.segment in (4, 7) and r.pair.distance == pytest.approx(-h[0], abs=1e-12)
+    same = [OUT_DISTANCE, OUT_CLEARANCE, *range(OUT_EE_POS, OUT_EE_POS + 3), *range(OUT_ERROR, OUT_ERROR + 6)]
+    np.testing.assert_allclose(res["kernel"].out[same], res["numpy"].out[same], atol=1e-12, rtol=0)

@@ -22,7 +22,7 @@ import pytest
 from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
-from cobot_avoidance import Controller, Obstacles, Params, Robot, Target, layout
+from cobot_avoidance import Controller, Obstacles, Params, Robot, Target, laws, layout
 from cobot_avoidance.controller import (OUT_ACTIVATION, OUT_CYCLE_TIME, OUT_DIRECTION, OUT_DISTANCE, OUT_ENGAGED,
                                         OUT_LIMITED,
                                         OUT_OBSTACLE, OUT_OVERRUN, OUT_POINT, OUT_QD, OUT_QD_RAW, OUT_QDD, OUT_RADIUS,
@@ -585,3 +585,57 @@ def test_kernel_matches_numpy_near_the_floor_and_folded(variant, mode):
         assert_same_step(a, b, fast.params.dt, fast.params.law == "paper",
                          functools.partial(reference_floor, plain, q, target, obstacles, last))
     assert engaged["floor"] >= 15 and engaged["self"] >= 5, engaged  # (measured: 24-43 and 7-14 of 100)
+
+
+# -- a redundant arm without damping, joints at the speed bound (issue 13 review) --------------------
+
+PANDA_STATE = dict(
+    q=[-0.3449397877154152, -1.762714867347079, -0.9995582844913874, -1.0926554043921188, 1.9019608045366079,
+       1.311159271756191, -2.8973],
+    last_qd=[0.5690449837188755, -0.0863337646005146, 0.795332984971636, -1.4922363125754308, -1.5039146046688068,
+             -0.9982659046699235, 0.0],
+    position=[-0.743202238473234, 0.06632767857067495, 0.5868662696300054],
+    rotation=[[0.9954420425162938, -0.09367707058107727, 0.017881455151556248],
+              [0.03493363779073397, 0.5326322286950478, 0.845625537638293],
+              [-0.08873996248418764, -0.8411465481131657, 0.5334769944951805]],
+    linear=[-0.2606316843837991, -0.10869029942499409, -0.2220509394692478],
+    angular=[0.2983670919417927, -0.018602505240107668, -0.031026910790524973],
+    hand=[-0.7835871532251033, 0.11831632694342492, 0.5886946747253088],
+    hand_velocity=[-0.2047654497072485, -0.30857224199483657, -0.013143357012307814],
+    hand_radius=0.04263419567577981,
+)
+
+
+def test_safe_solve_reaches_the_minimiser_with_a_singular_hessian(monkeypatch):
+    """The Panda (7 joints, λ = 0 here: JᵀJ singular) with three joints driven onto the speed bound: the
+    projected Newton iterations used to crawl along the bound (f 3.0792 against 3.0672, |Δq̇| 0.14 rad/s
+    between the backends). Oracle: the first-order optimality of the bounded convex problem — the
+    projected gradient of f (laws._objective's terms, computed here from the law's rows) vanishes at the
+    command of both backends, which then agree."""
+    s = PANDA_STATE
+    robot = Robot.load("panda")
+    params = Params.preset("safe", floor_height=None, self_clearance=False, qdd_max=29.178292093376147)
+    target = Target(np.array(s["position"]), np.array(s["rotation"]), np.array(s["linear"]), np.array(s["angular"]))
+    hand = Obstacles.of([Sphere(s["hand"], s["hand_radius"], s["hand_velocity"], kind="human:hand")])
+    seen = {}
+    solve = laws.weighted_solve
+
+    def spy(*args, **kwargs):
+        seen["args"] = args
+        return solve(*args, **kwargs)
+
+    monkeypatch.setattr(laws, "weighted_solve", spy)
+    raw = {}
+    for backend in ("numpy", "kernel"):
+        ctrl = Controller(robot, params, "I", backend=backend)
+        ctrl.last_qd = np.array(s["last_qd"])
+        raw[backend] = ctrl.step(np.array(s["q"]), target, hand).out[OUT_QD_RAW:OUT_QD_RAW + 7].copy()
+    A, b, w, one_sided, J, rhs, damping_, lo, hi = seen["args"]
+    assert damping_ == 0.0 and np.linalg.matrix_rank(J.T @ J) < 7  # the singular case
+    for backend, x in raw.items():
+        r = A @ x - b
+        r = np.where(one_sided, np.minimum(r, 0.0), r)
+        grad = A.T @ (w * r) + J.T @ (J @ x - rhs) + damping_ * x
+        projected = np.where(((x <= lo) & (grad > 0.0)) | ((x >= hi) & (grad < 0.0)), 0.0, grad)
+        assert np.abs(projected).max() < 1e-8, backend
+    np.testing.assert_allclose(raw["kernel"], raw["numpy"], atol=1e-9, rtol=0)

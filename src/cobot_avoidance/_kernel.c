@@ -1984,6 +1984,12 @@ static void newton_step(const Stacked *S, const double *x, int n, double qd_max,
         held[j] = (x[j] <= -qd_max && g > 0.0) || (x[j] >= qd_max && g < 0.0);
     }
     least_squares(S, neg, held, n, step);
+    int out = 0; /* a joint at a bound that the step would leave the box by: held too, and the step again */
+    for (int j = 0; j < n; j++)
+        if (!held[j] && ((x[j] <= -qd_max && step[j] < 0.0) || (x[j] >= qd_max && step[j] > 0.0)))
+            held[j] = out = 1;
+    if (out)
+        least_squares(S, neg, held, n, step);
 }
 
 static double clip(double v, double qd_max) { return v < -qd_max ? -qd_max : (v > qd_max ? qd_max : v); }

@@ -474,12 +474,20 @@ def newton_step(M: np.ndarray, y: np.ndarray, x: np.ndarray, lo: np.ndarray,
 
     The joints at a bound whose gradient pushes them out are held (step 0); the others take the Newton
     step −H_ff⁻¹ g_f, H = MᵀM, g = Mᵀ(M x − y), solved as the least-squares problem ‖M_f s + (M x − y)‖
-    (minimum norm where singular, :func:`least_squares`). Returns (step, ½∇f)."""
+    (minimum norm where singular, :func:`least_squares`). Joints at a bound that this step would take
+    out of the box are then held too and the step solved again: where H is singular (a redundant arm
+    without damping) the clipped step otherwise crawls along the bound and the iterations stop far from
+    the minimiser. Returns (step, ½∇f)."""
     resid = M @ x - y
     grad = M.T @ resid
     free = ~(((x <= lo) & (grad > 0.0)) | ((x >= hi) & (grad < 0.0)))
     step = np.zeros_like(x)
     step[free] = least_squares(M[:, free], -resid)
+    out = free & (((x <= lo) & (step < 0.0)) | ((x >= hi) & (step > 0.0)))
+    if out.any():  # a joint at a bound the step would leave the box by: held too (else, H singular, it stalls)
+        free &= ~out
+        step = np.zeros_like(x)
+        step[free] = least_squares(M[:, free], -resid)
     return step, grad
 
 
