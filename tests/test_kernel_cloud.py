@@ -64,11 +64,18 @@ def target(ur5, q0):
     return Target.hold(pose.translation.copy(), pose.rotation.copy())
 
 
-def test_cloud_index_covers_every_point_once_and_bounds_its_blocks():
+@pytest.mark.parametrize("shape", ["flat", "line", "one point", "far"])
+def test_cloud_index_covers_every_point_once_and_bounds_its_blocks(shape):
     rng = np.random.default_rng(1)
     p = rng.uniform(-2.0, 2.0, (20_000, 3)) * [1.0, 0.5, 0.1]  # a flat cloud: uneven voxels
+    if shape == "line":  # one long voxel row: the grid is coarsened to at most 2 P / 4 + 8 voxels
+        p[:, 1:] = 0.0
+    elif shape == "one point":
+        p[:] = [0.3, -0.2, 0.1]
+    elif shape == "far":  # far from the origin: R_b's rounding margin scales with it
+        p += 1e6
     r = np.full(len(p), 0.03)
-    ix = cloud_index(p, r)
+    ix = cloud_index(np.ascontiguousarray(p), r)
     first, count = ix.blocks[:, 4].astype(int), ix.blocks[:, 5].astype(int)
     np.testing.assert_array_equal(np.sort(ix.order), np.arange(len(p)))  # a permutation
     np.testing.assert_array_equal(first, np.r_[0, np.cumsum(count)[:-1]])  # blocks in turn
@@ -76,7 +83,7 @@ def test_cloud_index_covers_every_point_once_and_bounds_its_blocks():
     members = ix.order.astype(int)
     block = np.repeat(np.arange(len(count)), count)
     reach = np.linalg.norm(p[members] - ix.blocks[block, :3], axis=1) + r[members]
-    assert (reach <= ix.blocks[block, 3]).all()
+    assert (reach <= ix.blocks[block, 3]).all() and len(count) <= 2 * len(p) // 4 + 8
     assert not ix.blocks.flags.writeable and not ix.order.flags.writeable
     assert cloud_index(p[:INDEX_MIN_POINTS - 1], r[:INDEX_MIN_POINTS - 1]) is None
 

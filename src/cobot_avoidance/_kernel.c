@@ -2526,8 +2526,173 @@ static PyObject *kernel_step(PyObject *self, PyObject *const *argv, Py_ssize_t a
     Py_RETURN_NONE;
 }
 
+/* ----------------------------------------------------------------------------------------------
+ * clouds.cloud_index: a cloud's voxels and its points voxel by voxel (the index cloud_pairs reads)
+ * -------------------------------------------------------------------------------------------- */
+
+/* The voxel grid of a cloud: its corner lo, the voxel's side [m] and the grid's shape, about one voxel
+ * per `per_block` points over the bounding box, and never more than 2 P / per_block + 8 voxels. */
+typedef struct {
+    double lo[3], side;
+    Py_ssize_t shape[3], cells;
+} VoxelGrid;
+
+static void voxel_grid(const double *p, Py_ssize_t n, long per_block, VoxelGrid *g)
+{
+    double hi[3], span[3], volume = 1.0, widest = 0.0;
+    for (int i = 0; i < 3; i++)
+        g->lo[i] = hi[i] = p[i];
+    for (Py_ssize_t k = 0; k < n; k++)
+        for (int i = 0; i < 3; i++) {
+            double x = p[3 * k + i];
+            g->lo[i] = x < g->lo[i] ? x : g->lo[i];
+            hi[i] = x > hi[i] ? x : hi[i];
+        }
+    for (int i = 0; i < 3; i++) {
+        span[i] = fmax(hi[i] - g->lo[i], 1e-9);
+        volume *= span[i];
+        widest = fmax(widest, span[i]);
+    }
+    g->side = fmax(cbrt(volume * (double)per_block / (double)n), widest / 1048576.0);
+    for (;;) {
+        g->cells = 1;
+        for (int i = 0; i < 3; i++) {
+            g->shape[i] = (Py_ssize_t)floor(span[i] / g->side) + 1;
+            g->cells *= g->shape[i];
+        }
+        if (g->cells <= 2 * n / per_block + 8)
+            return;
+        g->side *= 1.26; /* (a flat or thin cloud: fewer, larger voxels) */
+    }
+}
+
+/* Point k's voxel (row-major over the shape). */
+SCAN_INLINE Py_ssize_t voxel_of(const VoxelGrid *g, const double *pk)
+{
+    Py_ssize_t key = 0;
+    for (int i = 0; i < 3; i++) {
+        Py_ssize_t c = (Py_ssize_t)((pk[i] - g->lo[i]) * (1.0 / g->side)); /* >= 0: pk >= lo */
+        key = key * g->shape[i] + (c < g->shape[i] ? c : g->shape[i] - 1);
+    }
+    return key;
+}
+
+/* The points voxel by voxel (a counting sort, ascending within a voxel) into `order`; `start` (cells + 1)
+ * receives each voxel's first position. */
+static void voxel_sort(const VoxelGrid *g, const double *p, Py_ssize_t n, Py_ssize_t *key, Py_ssize_t *start,
+                       double *order)
+{
+    memset(start, 0, sizeof(Py_ssize_t) * (size_t)(g->cells + 1));
+    for (Py_ssize_t k = 0; k < n; k++) {
+        key[k] = voxel_of(g, p + 3 * k);
+        start[key[k] + 1]++;
+    }
+    for (Py_ssize_t c = 0; c < g->cells; c++)
+        start[c + 1] += start[c];
+    for (Py_ssize_t k = 0; k < n; k++)
+        order[start[key[k]]++] = (double)k;
+    for (Py_ssize_t c = g->cells; c > 0; c--) /* back to each voxel's first position */
+        start[c] = start[c - 1];
+    start[0] = 0;
+}
+
+/* The occupied voxels' rows of clouds.CloudIndex.blocks: centre, R_b (>= |p - centre| + r over its points,
+ * inflated beyond the rounding of both sides' arithmetic), first position in `order`, count. */
+static void voxel_blocks(const VoxelGrid *g, const double *p, const double *r, const double *order,
+                         const Py_ssize_t *start, double scale, double *blocks)
+{
+    Py_ssize_t b = 0;
+    for (Py_ssize_t c = 0; c < g->cells; c++) {
+        if (start[c + 1] == start[c])
+            continue;
+        double *blk = blocks + BLOCK_FIELDS * b++, reach = 0.0;
+        Py_ssize_t rest = c;
+        for (int i = 2; i >= 0; i--) {
+            blk[i] = g->lo[i] + ((double)(rest % g->shape[i]) + 0.5) * g->side;
+            rest /= g->shape[i];
+        }
+        for (Py_ssize_t j = start[c]; j < start[c + 1]; j++) {
+            Py_ssize_t k = (Py_ssize_t)order[j];
+            double d0 = p[3 * k] - blk[0], d1 = p[3 * k + 1] - blk[1], d2 = p[3 * k + 2] - blk[2];
+            double e = sqrt(d0 * d0 + d1 * d1 + d2 * d2) + r[k];
+            reach = e > reach ? e : reach;
+        }
+        blk[3] = reach * (1.0 + 1e-12) + 1e-12 * scale;
+        blk[4] = (double)start[c];
+        blk[5] = (double)(start[c + 1] - start[c]);
+    }
+}
+
+/* The number of occupied voxels, and the cloud's scale (its largest |coordinate| and radius). */
+static Py_ssize_t occupied(const VoxelGrid *g, const Py_ssize_t *start, const double *p, const double *r,
+                           Py_ssize_t n, double *scale)
+{
+    Py_ssize_t b = 0;
+    double top = 0.0, r_top = 0.0;
+    for (Py_ssize_t c = 0; c < g->cells; c++)
+        b += start[c + 1] > start[c];
+    for (Py_ssize_t k = 0; k < n; k++) {
+        for (int i = 0; i < 3; i++)
+            top = fmax(top, fabs(p[3 * k + i]));
+        r_top = fmax(r_top, r[k]);
+    }
+    *scale = top + r_top;
+    return b;
+}
+
+/* cloud_index(points, radii, per_block) -> (blocks, order): clouds.CloudIndex of finite (P, 3) points
+ * (P >= 1) with radii (P,) >= 0, about per_block points per voxel. */
+static PyObject *kernel_cloud_index(PyObject *self, PyObject *const *argv, Py_ssize_t argc)
+{
+    (void)self;
+    Py_ssize_t n3, n;
+    const double *p, *r;
+    long per_block;
+    if (argc != 3) {
+        PyErr_SetString(PyExc_TypeError, "cloud_index() takes 3 arguments");
+        return NULL;
+    }
+    if ((p = array_data(argv[0], -1, 0, "points", &n3)) == NULL || (r = array_data(argv[1], -1, 0, "radii", &n)) == NULL)
+        return NULL;
+    if ((per_block = PyLong_AsLong(argv[2])) == -1 && PyErr_Occurred())
+        return NULL;
+    double c = 0.0;
+    for (Py_ssize_t k = 0; k < n3; k++) /* (non-finite: no voxel) */
+        c += p[k] * 0.0;
+    for (Py_ssize_t k = 0; k < n && n3 == 3 * n; k++)
+        c += r[k] < 0.0 ? NAN : r[k] * 0.0;
+    if (n < 1 || n3 != 3 * n || per_block < 1 || c != 0.0) {
+        PyErr_SetString(PyExc_ValueError, "cloud_index: finite points (P, 3) and radii (P,) >= 0, P >= 1, per_block >= 1");
+        return NULL;
+    }
+    VoxelGrid g;
+    voxel_grid(p, n, per_block, &g);
+    npy_intp dims_order[1] = {n};
+    PyObject *order = PyArray_SimpleNew(1, dims_order, NPY_DOUBLE), *blocks = NULL;
+    Py_ssize_t *key = PyMem_RawMalloc(sizeof(Py_ssize_t) * (size_t)n);
+    Py_ssize_t *start = PyMem_RawMalloc(sizeof(Py_ssize_t) * (size_t)(g.cells + 1));
+    if (order != NULL && key != NULL && start != NULL) {
+        double scale, *o = (double *)PyArray_DATA((PyArrayObject *)order);
+        voxel_sort(&g, p, n, key, start, o);
+        npy_intp dims_blocks[2] = {occupied(&g, start, p, r, n, &scale), BLOCK_FIELDS};
+        if ((blocks = PyArray_SimpleNew(2, dims_blocks, NPY_DOUBLE)) != NULL)
+            voxel_blocks(&g, p, r, o, start, scale, (double *)PyArray_DATA((PyArrayObject *)blocks));
+    } else if (order != NULL) {
+        PyErr_NoMemory();
+    }
+    PyMem_RawFree(key);
+    PyMem_RawFree(start);
+    if (blocks == NULL) {
+        Py_XDECREF(order);
+        return NULL;
+    }
+    return Py_BuildValue("(NN)", blocks, order);
+}
+
 static PyMethodDef methods[] = {
     {"step", (PyCFunction)(void (*)(void))kernel_step, METH_FASTCALL, "One control cycle (see controller.py); writes into `out`."},
+    {"cloud_index", (PyCFunction)(void (*)(void))kernel_cloud_index, METH_FASTCALL,
+     "A cloud's voxels and its points voxel by voxel (clouds.CloudIndex)."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -53,36 +53,28 @@ class CloudIndex:
 
 
 def cloud_index(points: np.ndarray, radii: np.ndarray) -> CloudIndex | None:
-    """The :class:`CloudIndex` of finite (P, 3) points with radii (P,) in [m]; ``None`` below
-    :data:`INDEX_MIN_POINTS` points."""
-    n = points.shape[0]
-    if n < INDEX_MIN_POINTS:
+    """The :class:`CloudIndex` of finite (P, 3) points with radii (P,) >= 0 in [m], C-contiguous float64;
+    ``None`` below :data:`INDEX_MIN_POINTS` points or without the compiled step (the only reader).
+
+    The voxels are cubes of a grid over the cloud's bounding box, about :data:`INDEX_POINTS_PER_BLOCK`
+    points each (``_kernel.c``, ``voxel_grid``: one pass to bound the cloud, a counting sort by voxel).
+    """
+    build = getattr(_compiled(), "cloud_index", None)
+    if points.shape[0] < INDEX_MIN_POINTS or build is None:
         return None
-    lo = np.array([points[:, i].min() for i in range(3)])  # (per column: faster than axis=0)
-    hi = np.array([points[:, i].max() for i in range(3)])
-    span = np.maximum(hi - lo, 1e-9)
-    side = max(float(np.cbrt(np.prod(span) * INDEX_POINTS_PER_BLOCK / n)), float(span.max()) / 2.0**20)
-    shape = np.floor(span / side).astype(np.int64) + 1
-    t = points - lo
-    t *= 1.0 / side  # the points in voxel units, >= 0
-    cells = t.astype(np.int64)
-    np.minimum(cells, shape - 1, out=cells)
-    keys = (cells[:, 0] * shape[1] + cells[:, 1]) * shape[2] + cells[:, 2]  # row-major, < 2^61 by the side
-    order = np.argsort(keys)  # (any order within a voxel: the step breaks exact ties by index)
-    keys = keys[order]
-    first = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
-    count = np.diff(np.r_[first, n])
-    centre = lo + (cells[order[first]] + 0.5) * side  # the voxels' centres
-    t -= cells
-    t -= 0.5  # each point from its voxel's centre, in voxel units
-    reach = np.sqrt(np.einsum("ij,ij->i", t, t)) * side + radii
-    scale = float(np.abs(points).max()) + float(radii.max())
-    radius = np.maximum.reduceat(reach[order], first) * (1.0 + 1e-12) + 1e-12 * scale  # above the rounding
-    blocks = np.column_stack([centre, radius, first.astype(float), count.astype(float)])
-    order = order.astype(float)
+    blocks, order = build(points, radii, INDEX_POINTS_PER_BLOCK)
     for a in (blocks, order):
         a.setflags(write=False)
     return CloudIndex(blocks, order)
+
+
+def _compiled():
+    """The compiled module, or ``None`` when it is not built."""
+    try:
+        from . import _kernel  # type: ignore[attr-defined]
+    except ImportError:
+        return None
+    return _kernel
 
 
 def voxel_downsample(points, voxel: float, velocities=None) -> tuple[np.ndarray, np.ndarray | None]:
