@@ -45,7 +45,11 @@ def _coal_segment(p, q):
 
 
 def coal_distance(shape1, T1, shape2, T2) -> float:
-    return float(coal.distance(shape1, T1, shape2, T2, coal.DistanceRequest(), coal.DistanceResult()))
+    """Coal's distance with a tight GJK tolerance: its default (1e-6 relative) left 1.06e-7 m on a 1e-6 m
+    segment hypothesis found, above the comparisons' 1e-7 m."""
+    req = coal.DistanceRequest()
+    req.gjk_tolerance = 1e-12
+    return float(coal.distance(shape1, T1, shape2, T2, req, coal.DistanceResult()))
 
 
 def sampled_segment_segment(p1, q1, p2, q2, n=801) -> float:

@@ -15,6 +15,7 @@ Units: m, m/s.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,56 @@ from .errors import InputError
 #: Most points one cloud file may hold, and all of a scenario's clouds together (before any voxel
 #: downsampling): 10⁶ points are 24 MB as float64, ten frames of a 10⁵-point camera.
 MAX_POINTS = 1_000_000
+
+#: Clouds of at least this many points get a :class:`CloudIndex` (below, the compiled step's plain pass
+#: over every point is as fast).
+INDEX_MIN_POINTS = 4096
+#: Points per occupied voxel the index aims at (the voxel's side follows from the cloud's bounding box).
+INDEX_POINTS_PER_BLOCK = 4
+
+
+@dataclass(frozen=True)
+class CloudIndex:
+    """A cloud's points grouped by voxel, for the compiled step to skip the groups far from the arm.
+
+    Built once per cloud by :meth:`~cobot_avoidance.obstacles.Obstacles.from_points` (with the cloud's
+    arrays made read-only, so that it stays true); the step uses it only while those arrays are
+    read-only, and its result is the same with or without it (``_kernel.c``, ``cloud_pairs``).
+
+    Attributes:
+        blocks: (B, 6) per occupied voxel: its centre c_b (3, in [m]), a radius R_b in [m]
+            with |c_m − c_b| + r_m <= R_b for each of its points m (rounding included), the position
+            of its first point in ``order`` and its number of points.
+        order: (P,) the point indices, voxel by voxel (float64, exact).
+    """
+
+    blocks: np.ndarray
+    order: np.ndarray
+
+
+def cloud_index(points: np.ndarray, radii: np.ndarray) -> CloudIndex | None:
+    """The :class:`CloudIndex` of finite (P, 3) points with radii (P,) >= 0 in [m], C-contiguous float64;
+    ``None`` below :data:`INDEX_MIN_POINTS` points or without the compiled step (the only reader).
+
+    The voxels are cubes of a grid over the cloud's bounding box, about :data:`INDEX_POINTS_PER_BLOCK`
+    points each (``_kernel.c``, ``voxel_grid``: one pass to bound the cloud, a counting sort by voxel).
+    """
+    build = getattr(_compiled(), "cloud_index", None)
+    if points.shape[0] < INDEX_MIN_POINTS or build is None:
+        return None
+    blocks, order = build(points, radii, INDEX_POINTS_PER_BLOCK)
+    for a in (blocks, order):
+        a.setflags(write=False)
+    return CloudIndex(blocks, order)
+
+
+def _compiled():
+    """The compiled module, or ``None`` when it is not built."""
+    try:
+        from . import _kernel  # type: ignore[attr-defined]
+    except ImportError:
+        return None
+    return _kernel
 
 
 def voxel_downsample(points, voxel: float, velocities=None) -> tuple[np.ndarray, np.ndarray | None]:
@@ -126,9 +177,9 @@ def _finite_points(values, field: str, unit: str) -> np.ndarray:
     if a.ndim != 2 or a.shape[1] != 3:
         hint = " (transposed? one row per point)" if a.ndim == 2 and a.shape[0] == 3 else ""
         raise InputError(field, f"has shape {a.shape}{hint}", f"a (P, 3) array in {unit}")
-    bad = ~np.isfinite(a).all(axis=1)
-    if bad.any():
-        raise InputError(f"{field}[{int(np.argmax(bad))}]", "holds NaN or inf", f"finite values in {unit}")
+    if not np.isfinite(a).all():
+        raise InputError(f"{field}[{int(np.argmax(~np.isfinite(a).all(axis=1)))}]", "holds NaN or inf",
+                         f"finite values in {unit}")
     return np.ascontiguousarray(a)
 
 
