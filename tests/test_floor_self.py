@@ -261,3 +261,114 @@ def test_a_task_folding_the_wrist_into_the_shoulder_is_judged_and_the_law_preven
     exact = min(coal.distance(objs[i].geometry, gdata.oMg[i], objs[j].geometry, gdata.oMg[j], coal.DistanceRequest(),
                               coal.DistanceResult()) for i, j in BodyJudge(robot).pairs)
     assert exact > 0.0
+
+
+# -- the self pairs' rows: the relative velocity of the two closest points -----------------------------
+
+def _capsule_on(a: np.ndarray, b: np.ndarray, radius: float) -> tuple:
+    """A Coal capsule of ``radius`` [m] whose axis is the segment [a, b], and its placement."""
+    u = b - a
+    z = u / np.linalg.norm(u)
+    x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    R = np.column_stack([x, np.cross(z, x), z])
+    return coal.Capsule(radius, float(np.linalg.norm(u))), coal.Transform3s(R, 0.5 * (a + b))  # (radius, length)
+
+
+def _axis_distance(robot: Robot, q: np.ndarray, s: int, o: int) -> float:
+    """Distance between the axes of segments s and o at q, in [m], from Coal's capsule-capsule query (thin
+    capsules of 0.1 mm, their radii added back): a second method beside geometry.segment_segment_distances."""
+    pts = robot.kinematics(q).points
+    seg_a, seg_b = robot.segment_endpoints
+    thin = 1e-4
+    g1, t1 = _capsule_on(pts[seg_a[s]], pts[seg_b[s]], thin)
+    g2, t2 = _capsule_on(pts[seg_a[o]], pts[seg_b[o]], thin)
+    return float(coal.distance(g1, t1, g2, t2, coal.DistanceRequest(), coal.DistanceResult())) + 2.0 * thin
+
+
+def _folded(robot: Robot, rng) -> np.ndarray:
+    lo = np.maximum(robot.lower_limit, -np.pi)
+    hi = np.minimum(robot.upper_limit, np.pi)
+    return rng.uniform(lo, hi)
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_a_self_pair_row_is_the_rate_of_change_of_the_distance_between_the_two_links(name):
+    """The review's runaway (the Panda's wrist pushed off its upper arm, the upper arm treated as an
+    obstacle moving with the previous command): the row of a self pair must be n̂ᵀ(J_b − J_a) q̇, the
+    rate at which the two links' axes approach under the same q̇. Oracle: central finite differences of
+    Coal's distance between the two axes along q̇, at random configurations and velocities, with a
+    random previous command (which must not enter the row)."""
+    robot = Robot.load(name)
+    ctrl = Controller(robot, Params.preset("safe"), backend="numpy")
+    rng = np.random.default_rng(5)
+    h, checked = 1e-6, 0
+    while checked < 60:
+        q = _folded(robot, rng)
+        qd = rng.normal(0.0, 1.0, robot.nv)
+        ctrl.last_qd = rng.normal(0.0, 2.0, robot.nv)
+        for c in ctrl._extra_contacts(robot.kinematics(q)):
+            if c.obstacle > environment.SELF:  # the floor
+                continue
+            o = environment.SELF - c.obstacle
+            if _axis_distance(robot, q, c.segment, o) < 1e-3:  # the axes meet: no derivative
+                continue
+            rate = (_axis_distance(robot, q + h * qd, c.segment, o) - _axis_distance(robot, q - h * qd, c.segment, o))
+            rate /= 2.0 * h
+            assert float(c.direction @ c.J0p @ qd) == pytest.approx(rate, abs=1e-6 * max(1.0, abs(rate)))
+            assert not np.any(c.witness_velocity)  # the approach is in the row, not in its target
+            checked += 1
+
+
+def test_a_floor_row_is_the_rate_of_change_of_the_lowest_end_height():
+    """The floor's row n̂ᵀ J_0p q̇ (P_o still) is the vertical speed of the segment's lower end: finite
+    differences of min(a_z, b_z) from the kinematics."""
+    robot = Robot.load("ur5")
+    ctrl = Controller(robot, Params.preset("safe", radius_speed="relative"), backend="numpy")
+    rng = np.random.default_rng(2)
+    seg_a, seg_b = robot.segment_endpoints
+    h, checked = 1e-6, 0
+    while checked < 20:
+        q = _folded(robot, rng)
+        qd = rng.normal(0.0, 1.0, robot.nv)
+        ctrl.last_qd = rng.normal(0.0, 2.0, robot.nv)
+        for c in ctrl._extra_contacts(robot.kinematics(q)):
+            pts = robot.kinematics(q).points
+            za, zb = pts[seg_a[c.segment], 2], pts[seg_b[c.segment], 2]
+            if c.obstacle != environment.FLOOR or abs(za - zb) < 1e-3:  # a level segment: min() has no derivative
+                continue
+            end = seg_a[c.segment] if za < zb else seg_b[c.segment]
+            rate = (robot.kinematics(q + h * qd).points[end, 2] - robot.kinematics(q - h * qd).points[end, 2]) / (2 * h)
+            assert float(c.direction @ c.J0p @ qd) == pytest.approx(rate, abs=1e-6)
+            assert not np.any(c.witness_velocity)
+            checked += 1
+
+
+@pytest.mark.usefixtures("kernel_built")
+@pytest.mark.parametrize("radius_speed", ["obstacle", "relative"])
+def test_the_panda_self_pairs_are_the_same_on_both_backends(radius_speed):
+    """Random Panda configurations with self pairs engaged (7 joints), a random previous command and
+    target: the compiled step's command, activation and engaged pair equal numpy's to 1e-9."""
+    from cobot_avoidance.controller import OUT_ACTIVATION, OUT_QD, OUT_QD_RAW
+
+    robot = Robot.load("panda")
+    p = Params.preset("safe", radius_speed=radius_speed)
+    fast, plain = Controller(robot, p, backend="kernel"), Controller(robot, p, backend="numpy")
+    assert fast.backend == "kernel"
+    rng = np.random.default_rng(["obstacle", "relative"].index(radius_speed))
+    engaged = 0
+    for _ in range(60):
+        q = _folded(robot, rng)
+        pose = robot.ee_pose(q)
+        target = Target(pose.translation + rng.normal(0.0, 0.05, 3), pose.rotation)
+        last = np.zeros_like(fast._last)
+        last[OUT_QD:OUT_QD + 7] = rng.uniform(-1.5, 1.5, 7)
+        fast._last, plain._last = last.copy(), last.copy()
+        a = fast.step(q, target, Obstacles.empty()).out
+        b = plain.step(q, target, Obstacles.empty()).out
+        assert fast.last_engaged == plain.last_engaged
+        engaged += str(plain.last_engaged).startswith("self")
+        for f in (slice(OUT_QD, OUT_QD + 7), slice(OUT_QD_RAW, OUT_QD_RAW + 7), slice(OUT_ACTIVATION,
+                                                                                       OUT_ACTIVATION + 1)):
+            np.testing.assert_allclose(a[f], b[f], rtol=1e-9, atol=1e-9)
+    assert engaged >= 10, engaged

@@ -1216,6 +1216,7 @@ typedef struct {
     double hold;     /* the distance the smooth law's damper keeps, in [m]; < 0: from P_o's speed (hold_distance) */
     long long order; /* position in controller._pairs' list: segment-major obstacle pairs, then the extra ones */
     int jacobian;    /* J0p computed */
+    int directed;    /* direction, escape and escape_weight computed (contact_direction) */
 } Contact;
 
 /* The position of obstacle pair (s, m) in controller._pairs' segment-major list (the environment's
@@ -1250,6 +1251,7 @@ static void contact(const Step *st, int s, Py_ssize_t m, double distance, double
         c->point[i] = st->sg.a[s][i] + x * st->sg.dl[s][i];
     witness(st->obs, m, c->point, c->witness, c->normal, c->velocity);
     c->jacobian = 0;
+    c->directed = 0;
     if (st->relative) {
         contact_jacobian(st, c);
         for (int i = 0; i < 3; i++)
@@ -1262,6 +1264,9 @@ static void contact(const Step *st, int s, Py_ssize_t m, double distance, double
 /* The contact's J_0p, d-hat_o, escape direction and escape weight (geometry.repulsion_direction). */
 static void contact_direction(const Step *st, Contact *c)
 {
+    if (c->directed) /* once: an environment contact's is set from P_o's velocity, its own is zero */
+        return;
+    c->directed = 1;
     contact_jacobian(st, c);
     repulsion_direction(c->normal, st->sg.dl[c->segment], c->velocity, c->J0p, st->ch->nj, c->direction, c->escape,
                         &c->escape_weight);
@@ -1275,7 +1280,7 @@ static void contact_direction(const Step *st, Contact *c)
 
 /* One pair of a source (environment.Candidate). */
 typedef struct {
-    int segment, carrier;           /* the segment pushed; the joint carrying P_o (-1: a still P_o) */
+    int segment, carrier;           /* the segment pushed; the joint carrying P_o (0: the world) */
     Py_ssize_t code;                /* Contact.obstacle: FLOOR_CODE or SELF_CODE - k */
     double distance, x, point[3], witness[3], normal[3];
 } Candidate;
@@ -1302,7 +1307,7 @@ static int floor_candidates(const Step *st, double below, Candidate *out)
         if (!(d < below))
             continue;
         c->segment = s;
-        c->carrier = -1;
+        c->carrier = 0;
         c->code = FLOOR_CODE;
         c->distance = d;
         c->x = x;
@@ -1352,11 +1357,12 @@ static int self_candidates(const Step *st, double below, Candidate *out)
     return n;
 }
 
-/* controller._extra_contacts: the sources' candidates within r_sup as contacts, formed like an
- * obstacle's (contact, contact_direction): J_0p, P_o's velocity under the previous command (relative to
- * P_r's with radius_speed "relative"), r (Fig. 4a), a_v (eq. 13), d-hat_o; held at r_min by the smooth
- * law's damper. Pairs whose normal row n^T J_0p is zero are left out. Their order follows the obstacle
- * pairs' (`first`). Returns their number. */
+/* controller._extra_contacts: the sources' candidates within r_sup as contacts: J_0p the relative
+ * Jacobian J_r(P_r) - J_o(P_o) of the two points (J_o zero for the world's carrier 0, the floor), so the
+ * row n^T J_0p qd is d(d_o)/dt and the witness velocity is zero; r (Fig. 4a) from P_o's velocity under
+ * the previous command (relative to P_r's, -J_0p last_qd, with radius_speed "relative"), a_v (eq. 13),
+ * d-hat_o; held at r_min by the smooth law's damper. Pairs whose normal row n^T J_0p is zero are left
+ * out. Their order follows the obstacle pairs' (`first`). Returns their number. */
 static int extra_contacts(const Step *st, Contact *out)
 {
     Candidate cand[EXTRA_MAX];
@@ -1370,7 +1376,11 @@ static int extra_contacts(const Step *st, Contact *out)
         const Candidate *cd = cand + k;
         Contact *c = out + n;
         const int s = cd->segment;
+        double Jo[3 * NJ_MAX];
+        point_jacobian(&st->k, nj, cd->carrier, cd->witness, Jo); /* zero for the world */
         point_jacobian(&st->k, nj, st->sg.joint[s], cd->point, c->J0p);
+        for (int i = 0; i < 3 * nj; i++)
+            c->J0p[i] -= Jo[i];
         double row_max = 0.0;
         for (int j = 0; j < nj; j++) {
             double r = fabs(cd->normal[0] * c->J0p[j] + cd->normal[1] * c->J0p[nj + j] + cd->normal[2] * c->J0p[2 * nj + j]);
@@ -1386,22 +1396,16 @@ static int extra_contacts(const Step *st, Contact *out)
         memcpy(c->point, cd->point, sizeof(c->point));
         memcpy(c->witness, cd->witness, sizeof(c->witness));
         memcpy(c->normal, cd->normal, sizeof(c->normal));
-        memset(c->velocity, 0, sizeof(c->velocity));
-        if (cd->carrier >= 0) {
-            double Jw[3 * NJ_MAX];
-            point_jacobian(&st->k, nj, cd->carrier, cd->witness, Jw);
-            for (int i = 0; i < 3; i++)
-                c->velocity[i] = dot_n(Jw + i * nj, st->last_qd, nj);
-        }
-        if (st->relative)
-            for (int i = 0; i < 3; i++)
-                c->velocity[i] -= dot_n(c->J0p + i * nj, st->last_qd, nj);
-        c->radius = safety_radius(sqrt(dot3(c->velocity, c->velocity)), st->prm);
+        double v[3]; /* P_o's velocity under the previous command, for r and the escape's side */
+        for (int i = 0; i < 3; i++)
+            v[i] = st->relative ? -dot_n(c->J0p + i * nj, st->last_qd, nj) : dot_n(Jo + i * nj, st->last_qd, nj);
+        c->radius = safety_radius(sqrt(dot3(v, v)), st->prm);
         c->activation = st->avoidance ? activation(c->distance, c->radius, st->prm->r_min) : 0.0;
         c->hold = st->prm->r_min;
         c->order = first + n;
-        repulsion_direction(c->normal, st->sg.dl[s], c->velocity, c->J0p, nj, c->direction, c->escape,
-                            &c->escape_weight);
+        repulsion_direction(c->normal, st->sg.dl[s], v, c->J0p, nj, c->direction, c->escape, &c->escape_weight);
+        c->directed = 1;
+        memset(c->velocity, 0, sizeof(c->velocity)); /* the approach is in the relative row */
         n++;
     }
     return n;

@@ -821,27 +821,29 @@ class Controller:
         return found + [c for c in extra if c.distance < below]
 
     def _extra_contacts(self, kin: Kinematics) -> list[laws.Contact]:
-        """The contacts of the environment's sources (floor, self) within the region r_sup, as obstacle
-        contacts are formed (:meth:`_contact`): r from P_o's speed (Fig. 4a), a_v (eq. 13), J_0p, d̂_o;
-        the damper of the smooth law keeps r_min from them. A pair whose normal row n̂ᵀJ_0p is zero
-        (P_r cannot move towards or away from it, e.g. a point on the shoulder axis above the floor)
-        is left out: no command can change it."""
+        """The contacts of the environment's sources (floor, self) within the region r_sup
+        (:mod:`cobot_avoidance.environment`): J_0p is the relative Jacobian J_r(P_r) − J_o(P_o) of the
+        two points under the same q̇ (J_o zero for the floor), so the row n̂ᵀ J_0p q̇ is ḋ_o and the
+        witness velocity is zero; r from P_o's speed under the previous command (Fig. 4a; relative to
+        P_r's with ``radius_speed = "relative"``), a_v (eq. 13), d̂_o; the damper of the smooth law keeps
+        r_min from them. A pair whose normal row n̂ᵀJ_0p is zero (no command can change d_o, e.g. a
+        point on the shoulder axis above the floor) is left out."""
         p = self.params
         out = []
         for src in self._sources:
             for c in src.candidates(kin.points, self._seg_a, self._seg_b, self._link_r, self._region):
                 s = c.segment
-                J0p = point_jacobian(kin, int(self._seg_joint[s]), c.point)
-                if float(np.abs(c.normal @ J0p).max(initial=0.0)) < environment.IMMOBILE:
+                J_o = point_jacobian(kin, c.carrier, c.witness)  # P_o's; zero for the world (the floor)
+                J_rel = point_jacobian(kin, int(self._seg_joint[s]), c.point) - J_o  # n̂ᵀ J_rel q̇ = ḋ_o
+                if float(np.abs(c.normal @ J_rel).max(initial=0.0)) < environment.IMMOBILE:
                     continue
-                v = _ZERO3 if c.carrier < 0 else point_jacobian(kin, c.carrier, c.witness) @ self.last_qd
-                speed_vec = v - J0p @ self.last_qd if p.radius_speed == "relative" else v
+                speed_vec = -J_rel @ self.last_qd if p.radius_speed == "relative" else J_o @ self.last_qd
                 r = safety_radius(float(np.linalg.norm(speed_vec)), p)
                 a_v = activation(c.distance, r, p.r_min) if self.avoidance else 0.0
                 axis = kin.points[self._seg_b[s]] - kin.points[self._seg_a[s]]
-                direction, esc, w = repulsion_direction(c.normal, axis, J0p, speed_vec)
-                out.append(laws.Contact(s, c.code, c.distance, c.point, c.witness, J0p, direction, esc, w, r, a_v,
-                                        speed_vec, hold=p.r_min))
+                direction, esc, w = repulsion_direction(c.normal, axis, J_rel, speed_vec)
+                out.append(laws.Contact(s, c.code, c.distance, c.point, c.witness, J_rel, direction, esc, w, r, a_v,
+                                        _ZERO3, hold=p.r_min))
         return out
 
     def _pack(self, out, kin, task, pair, closest, a_v, qd_raw, qd, saturated, flags) -> None:

@@ -2,13 +2,19 @@
 
 Each is a *pair source*: at one configuration it lists candidate pairs (:class:`Candidate`: a
 movable segment, its distance d_o, P_r on the segment's axis, the nearest point P_o of the other
-thing, the unit normal n̂ from P_o towards P_r, and the joint carrying P_o). The controller turns
-each candidate into a :class:`~cobot_avoidance.laws.Contact` exactly as it does an obstacle's (the
-radius of Fig. 4a from P_o's speed, a_v of eq. 13 with r_min as the margin, J_0p of eq. 10, d̂_o from
-:func:`~cobot_avoidance.geometry.repulsion_direction`), so every law sees them like obstacles: the
-paper law when one is the closest pair, the smooth law as one more one-sided row. A new kind of
-surrounding is one more class with a ``candidates`` method, listed by :func:`sources`; neither the
-controller nor the laws change.
+thing, the unit normal n̂ from P_o towards P_r, and the joint carrying P_o: 0, the world, for a still
+one). The controller turns each candidate into a :class:`~cobot_avoidance.laws.Contact` with the
+*relative* Jacobian J_0p = J_r(P_r) − J_o(P_o) of the two points (J_o: the carrier's point Jacobian,
+zero for the world), so that n̂ᵀ J_0p q̇ = ḋ_o: both points move under the same q̇, and the row
+constrains how fast they close, not P_r's speed against a P_o frozen at the previous command's
+velocity (that made the Panda's wrist-vs-upper-arm row at rest feed on itself: each push moved the
+proximal link towards the distal one, the next step's "obstacle velocity", and the row asked for
+more). The Contact's witness velocity is then zero (the approach is in the row); the radius of
+Fig. 4a is from P_o's speed (absolute, or relative to P_r with ``radius_speed = "relative"``), a_v of
+eq. 13 with r_min as the margin, d̂_o from :func:`~cobot_avoidance.geometry.repulsion_direction`
+with the relative Jacobian. Every law sees them like obstacles: the paper law when one is the
+closest pair, the smooth law as one more one-sided row. A new kind of surrounding is one more class
+with a ``candidates`` method, listed by :func:`sources`; neither the controller nor the laws change.
 
 * :class:`Floor` (``Params.floor_height``): the plane z = h. For a segment [a, b], the distance from
   its lower end to the plane, closed form: d_o = min(a_z, b_z) − h − r_link, n̂ = +z, P_o = P_r
@@ -21,8 +27,9 @@ controller nor the laws change.
   the capsules are coarser than the meshes there, and a short link between them keeps them so). The
   segment–segment closest points (:func:`~cobot_avoidance.geometry.segment_segment_distances`) give
   d_o = ‖P_r − P‖ − r_other − r_link, with r_other the other link's fitted capsule radius; the
-  repulsion acts on the segment further along the chain (P_r on it), the other one is treated as an
-  obstacle moving with its own point's velocity under the previous command.
+  repulsion row is the relative normal velocity of the two closest points, n̂ᵀ(J_r(P_r) − J_o(P_o)) q̇
+  (P_r on the segment further along the chain, P_o on the other one's capsule surface; the normal
+  component of P_o's velocity is the same as its axis point's, the link being rigid).
 
 Distances in [m]; the ``code`` of a candidate becomes ``Contact.obstacle``: :data:`FLOOR` for the
 floor, ``SELF - k`` for segment k of the robot itself (always negative: never an obstacle index).
@@ -59,7 +66,7 @@ class Candidate:
         point: P_r, in [m].
         witness: P_o, in [m].
         normal: Unit normal from P_o towards P_r.
-        carrier: Joint carrying P_o (its velocity is that joint's point velocity), −1 for a still P_o.
+        carrier: Joint carrying P_o (its velocity is that joint's point velocity); 0, the world, for a still P_o.
     """
 
     segment: int
@@ -69,7 +76,7 @@ class Candidate:
     point: np.ndarray
     witness: np.ndarray
     normal: np.ndarray
-    carrier: int = -1
+    carrier: int = 0
 
 
 def describe(code: int, segment_names: tuple[str, ...]) -> str:

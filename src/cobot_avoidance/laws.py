@@ -87,7 +87,9 @@ class Contact:
         distance: d_o, in [m] (from the axis, or from the fitted capsule's surface).
         point: P_r on the segment's axis, in [m].
         witness: P_o, the obstacle's point closest to P_r, in [m].
-        J0p: (3, n) translational Jacobian of P_r, eq. (10).
+        J0p: (3, n) translational Jacobian of P_r, eq. (10); for the floor and the robot's own links
+            the relative one of P_r and P_o, J_r − J_o (:mod:`cobot_avoidance.environment`), so that
+            n̂ᵀ J0p q̇ is ḋ_o with both points moving.
         direction: Unit repulsion direction d̂_o (:func:`geometry.repulsion_direction`).
         escape: Unit escape direction (⊥ d̂_o) when d̂_o is blocked, else zero.
         escape_weight: Its weight in [0, 1].
