@@ -279,8 +279,10 @@ def test_fitted_radii_per_robot():
         "ur5e": [0.0746, 0.0603, 0.0603, 0.0603, 0.0583, 0.0452, 0.0452, 0.0432],
         # the hand is its own segment H1-H2 across the fingers: F-G (link 7, fingers) 0.067 and the hand
         # 0.068 instead of one 0.104 m capsule about the flange axis
+        # link 5's rib and joint-6 housing (E6-E5) and link 6's joint-7 housing (F-F6) are their own
+        # segments: E0-E 0.068 instead of 0.130, E-F 0.070 instead of 0.083
         "panda": [0.1546, 0.0632, 0.0638, 0.0632, 0.0591, 0.0686, 0.0704, 0.0753, 0.0598, 0.0755, 0.0894, 0.0970,
-                  0.1302, 0.0831, 0.0672, 0.0682],
+                  0.0678, 0.0658, 0.0700, 0.0693, 0.0672, 0.0682],
     }
     for name, radii in expected.items():
         assert fit_link_radii(robot(name)) == pytest.approx(radii, abs=5e-4), name
@@ -293,7 +295,7 @@ FIELDS = [i for i in range(OUT_SIZE) if i not in (OUT_SEGMENT, OUT_X, OUT_SIGMA_
 
 @pytest.mark.parametrize("name", NAMES)
 def test_kernel_matches_the_numpy_step_on_every_robot(name, on_ci):
-    """The compiled chain (controller._chain_array) of 6 or 7 joints and up to 16 segments gives the
+    """The compiled chain (controller._chain_array) of 6 or 7 joints and up to 20 segments (the Panda: 18) gives the
     numpy/Pinocchio step's result on random states (the segment index may differ at a shared point:
     P_r, the command and everything else are compared)."""
     try:

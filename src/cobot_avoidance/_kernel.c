@@ -41,8 +41,8 @@
 #define SCAN_INLINE static inline
 #endif
 
-#define NP_MAX 16
-#define NS_MAX 16
+#define NP_MAX 20
+#define NS_MAX 20
 
 /* ----------------------------------------------------------------------------------------------
  * Small linear algebra

@@ -114,8 +114,8 @@ SELF_CODE = -3
 #: command can change its distance); a self pair's closest points nearer than SELF_GAP_EPS [m] give no normal.
 IMMOBILE_ROW = 1e-9
 SELF_GAP_EPS = 1e-12
-#: Most self pairs the compiled step's chain may list (every pair of 16 segments).
-SELF_PAIRS_MAX = 120
+#: Most self pairs the compiled step's chain may list (every pair of 20 segments, robot.MAX_SEGMENTS).
+SELF_PAIRS_MAX = 190
 #: The acceleration/jerk limits "changed the command" when they moved a joint by more than this, in [rad/s].
 LIMITED_TOL = 1e-12
 

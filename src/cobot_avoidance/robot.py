@@ -54,8 +54,8 @@ SEGMENT_TABLE = (
 )
 
 #: Most control points and segments a robot may have: the compiled kernel's NP_MAX and NS_MAX.
-MAX_POINTS = 16
-MAX_SEGMENTS = 16
+MAX_POINTS = 20
+MAX_SEGMENTS = 20
 
 # Files extracted from a zipped install stay on disk until the interpreter exits.
 _extracted = ExitStack()
