@@ -372,3 +372,35 @@ def test_the_panda_self_pairs_are_the_same_on_both_backends(radius_speed):
                                                                                        OUT_ACTIVATION + 1)):
             np.testing.assert_allclose(a[f], b[f], rtol=1e-9, atol=1e-9)
     assert engaged >= 10, engaged
+
+
+def _panda_line(displacement, **params) -> tuple:
+    data = {"name": "line", "robot": "panda", "duration": 3.0, "dt": 0.001,
+            "task": {"kind": "linear", "displacement": list(displacement)}, "params": {"preset": "safe", **params}}
+    traj = simulate(scenario_from_dict(data))
+    return traj, compute_metrics(traj)
+
+
+def test_the_panda_goes_straight_down_with_self_clearance_on():
+    """The review's case (issue 11): from the ready pose, the TCP 0.3 m straight down in 3 s, safe preset.
+    With the proximal link treated as an obstacle moving with the previous command, and link 5 one
+    0.13 m capsule, the forearm-vs-upper-arm row engaged at rest pushed the arm off the line: 183 mm
+    from the goal, 425 mm of path. Oracles: the run without self-clearance (which reaches the goal and
+    never brings the meshes into contact), a straight line's length, Coal on the final configuration."""
+    off_traj, off = _panda_line([0.0, 0.0, -0.3], self_clearance=False)
+    assert off.final_position_error_mm < 1.0 and not off.self_collided  # the task needs no self avoidance
+    traj, on = _panda_line([0.0, 0.0, -0.3])
+    assert not on.self_collided and not on.floor_collided
+    assert on.final_position_error_mm < 1.0
+    assert on.path_length_mm == pytest.approx(300.0, rel=0.01)  # a straight line, no detour
+    np.testing.assert_allclose(traj.final_q, off_traj.final_q, atol=1e-3)
+
+
+def test_the_panda_no_longer_runs_away_on_a_diagonal_line():
+    """(−0.3, −0.3, −0.3) m in 3 s: before, 1.79 m of path for a 0.52 m line, 534 mm from the goal, through
+    the floor; the relative rows hold the capsules at r_min instead of pushing: no floor or self contact
+    and a path within 10 % of the straight line's (measured 534 mm, 18 mm from the goal: the forearm
+    held at r_min from the upper arm near the end)."""
+    traj, m = _panda_line([-0.3, -0.3, -0.3])
+    assert not m.self_collided and not m.floor_collided
+    assert m.path_length_mm < 1.1 * 1000.0 * np.sqrt(3 * 0.3**2)
