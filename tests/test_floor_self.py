@@ -4,6 +4,7 @@ mesh queries, never a quantity the controller reports."""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import coal
@@ -404,3 +405,26 @@ def test_the_panda_no_longer_runs_away_on_a_diagonal_line():
     traj, m = _panda_line([-0.3, -0.3, -0.3])
     assert not m.self_collided and not m.floor_collided
     assert m.path_length_mm < 1.1 * 1000.0 * np.sqrt(3 * 0.3**2)
+
+
+def test_a_self_pair_the_arm_cannot_close_does_not_hold_the_task():
+    """The UR5e in linear-path (safe preset): its tool and forearm (F-G, C1-D) move together near sphere 1,
+    so their relative normal row is small against their relative tangential mobility ("blocked"); an
+    escape row for it, one-sided along a tangent whose sign no relative motion sets, held the tool beside
+    the sphere and the task ended 132 mm short. Environment pairs get no escape; oracle: the same run
+    without self-clearance (its goal reached, the meshes never in self contact)."""
+    from cobot_avoidance.scenarios import load_scenario
+    from cobot_avoidance.scenarios.relocate import on_robot
+
+    sc = on_robot(load_scenario("linear-path", preset="safe"), "ur5e")
+    off = compute_metrics(simulate(dataclasses.replace(sc, params=dataclasses.replace(sc.params,
+                                                                                       self_clearance=False))))
+    on = compute_metrics(simulate(sc))
+    assert off.final_position_error_mm < 1.0 and not off.self_collided
+    assert on.final_position_error_mm < 1.0 and not on.self_collided and not on.collided
+    robot = Robot.load("ur5e")
+    ctrl = Controller(robot, Params.preset("safe"), backend="numpy")
+    q = np.array(robot.q0, dtype=float)
+    q[2] = 2.6  # folded: the wrist near the upper arm
+    found = ctrl._extra_contacts(robot.kinematics(q))
+    assert found and all(c.escape_weight == 0.0 and not np.any(c.escape) for c in found)

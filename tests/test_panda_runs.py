@@ -24,14 +24,18 @@ PRESETS = ("paper", "safe")
 #: Runs that still collide, with the measured reason (docs/robots.md, "The Panda in the paper's scenarios").
 KNOWN = {
     ("panda", "linear-path", "paper"): (
-        "sphere 2, relocated by the tool-point shift, lies in the path of the Panda's link 6 (its wrist is "
-        "0.21 m above the TCP: -0.086 m mesh distance without avoidance, +0.022 m on the UR5) while sphere 1 "
-        "is beside the fingers at the same time; the single closest pair switches between them (~230/s), "
-        "the joints saturate, and link 6's joint-7 housing is 0.08 m from the E-F axis: mesh -0.004 m at "
-        "an axis distance of 0.052 m"),
+        "sphere 2, relocated by the tool-point shift, is dead ahead of the Panda's link 6 at its axis height "
+        "(z 0.693 vs 0.697 m; the wrist is 0.21 m above the TCP: -0.086 m mesh distance without avoidance, "
+        "+0.022 m on the UR5) "
+        "while sphere 1 is beside the fingers at the same time; the single closest pair switches between them "
+        "(234/s), the joints saturate, and link 6's housing meets sphere 2 (mesh -0.0036 m) at an axis distance "
+        "of 0.052 m (the law's pair: F-G and sphere 2): the paper's axis distances keep r_min = 0.05 m from "
+        "axes that the housings' meshes reach 0.07 m from (their capsules E-F, F-F6: 0.070, 0.069 m)"),
     ("panda", "linear-path", "safe"): (
-        "the same sphere 2 in link 6's path next to sphere 1: the acceleration-limited smooth law is "
-        "trapped between them and meets link 6 (mesh -0.075 m)"),
+        "the same sphere 2 ahead of link 6 with sphere 1 beside the fingers: both rows' normals are horizontal "
+        "and opposed across the tool, none asks for the way down; the speed-bounded, acceleration-limited "
+        "smooth law is trapped between them, its capsule clearance reaches -0.022 m and link 6's mesh -0.008 m, "
+        "the task stops 154 mm short"),
 }
 
 

@@ -1361,8 +1361,8 @@ static int self_candidates(const Step *st, double below, Candidate *out)
  * Jacobian J_r(P_r) - J_o(P_o) of the two points (J_o zero for the world's carrier 0, the floor), so the
  * row n^T J_0p qd is d(d_o)/dt and the witness velocity is zero; r (Fig. 4a) from P_o's velocity under
  * the previous command (relative to P_r's, -J_0p last_qd, with radius_speed "relative"), a_v (eq. 13),
- * d-hat_o; held at r_min by the smooth law's damper. Pairs whose normal row n^T J_0p is zero are left
- * out. Their order follows the obstacle pairs' (`first`). Returns their number. */
+ * d-hat_o without an escape; held at r_min by the smooth law's damper. Pairs whose normal row n^T J_0p
+ * is zero are left out. Their order follows the obstacle pairs' (`first`). Returns their number. */
 static int extra_contacts(const Step *st, Contact *out)
 {
     Candidate cand[EXTRA_MAX];
@@ -1404,6 +1404,8 @@ static int extra_contacts(const Step *st, Contact *out)
         c->hold = st->prm->r_min;
         c->order = first + n;
         repulsion_direction(c->normal, st->sg.dl[s], v, c->J0p, nj, c->direction, c->escape, &c->escape_weight);
+        memset(c->escape, 0, sizeof(c->escape)); /* no escape row (controller._extra_contacts) */
+        c->escape_weight = 0.0;
         c->directed = 1;
         memset(c->velocity, 0, sizeof(c->velocity)); /* the approach is in the relative row */
         n++;

@@ -827,7 +827,11 @@ class Controller:
         witness velocity is zero; r from P_o's speed under the previous command (Fig. 4a; relative to
         P_r's with ``radius_speed = "relative"``), a_v (eq. 13), d̂_o; the damper of the smooth law keeps
         r_min from them. A pair whose normal row n̂ᵀJ_0p is zero (no command can change d_o, e.g. a
-        point on the shoulder axis above the floor) is left out."""
+        point on the shoulder axis above the floor) is left out. They get no escape row (that of a
+        blocked direction, :func:`~cobot_avoidance.geometry.repulsion_direction`): sliding along a plane
+        never changes its distance, and a self pair whose relative normal row is blocked is one the arm
+        cannot close either (both links move together); its escape, one-sided along a tangent whose sign
+        no relative motion sets, held the UR5e's tool beside sphere 1 in linear-path (132 mm short)."""
         p = self.params
         out = []
         for src in self._sources:
@@ -841,9 +845,9 @@ class Controller:
                 r = safety_radius(float(np.linalg.norm(speed_vec)), p)
                 a_v = activation(c.distance, r, p.r_min) if self.avoidance else 0.0
                 axis = kin.points[self._seg_b[s]] - kin.points[self._seg_a[s]]
-                direction, esc, w = repulsion_direction(c.normal, axis, J_rel, speed_vec)
-                out.append(laws.Contact(s, c.code, c.distance, c.point, c.witness, J_rel, direction, esc, w, r, a_v,
-                                        _ZERO3, hold=p.r_min))
+                direction = repulsion_direction(c.normal, axis, J_rel, speed_vec)[0]  # no escape (docstring)
+                out.append(laws.Contact(s, c.code, c.distance, c.point, c.witness, J_rel, direction, _ZERO3, 0.0, r,
+                                        a_v, _ZERO3, hold=p.r_min))
         return out
 
     def _pack(self, out, kin, task, pair, closest, a_v, qd_raw, qd, saturated, flags) -> None:
