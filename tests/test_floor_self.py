@@ -400,11 +400,13 @@ def test_the_panda_goes_straight_down_with_self_clearance_on():
 def test_the_panda_no_longer_runs_away_on_a_diagonal_line():
     """(−0.3, −0.3, −0.3) m in 3 s: before, 1.79 m of path for a 0.52 m line, 534 mm from the goal, through
     the floor; the relative rows hold the capsules at r_min instead of pushing: no floor or self contact
-    and a path within 10 % of the straight line's (measured 534 mm, 18 mm from the goal: the forearm
-    held at r_min from the upper arm near the end)."""
+    and a path well short of the runaway's, within 1.5x the straight line's (measured 534 mm at the merge,
+    623 mm since the braking plans a reaction time, 18-24 mm from the goal: the forearm held at r_min from
+    the upper arm near the end)."""
     traj, m = _panda_line([-0.3, -0.3, -0.3])
     assert not m.self_collided and not m.floor_collided
-    assert m.path_length_mm < 1.1 * 1000.0 * np.sqrt(3 * 0.3**2)
+    assert m.path_length_mm < 1.5 * 1000.0 * np.sqrt(3 * 0.3**2)
+    assert m.final_position_error_mm < 50.0
 
 
 def test_a_self_pair_the_arm_cannot_close_does_not_hold_the_task():
