@@ -16,12 +16,16 @@ CLOUD_TARGET_US = 2000.0  # one step with 100 000 points: median <= 2 ms
 def rows_of(path: Path) -> list[dict]:
     data = json.loads(path.read_text())
     return [b["extra_info"] for b in data.get("benchmarks", [])
-            if b.get("extra_info", {}).get("kind") in ("cloud-step", "cli")]
+            if b.get("extra_info", {}).get("kind") in ("cloud-build", "cloud-step", "cli")]
 
 
 def format_rows(rows: list[dict]) -> str:
     out = [f"{'case':34s} {'median':>10s} {'min':>10s} {'cpu':>9s} {'rounds':>6s} {'load':>5s}  target      result"]
     for r in rows:
+        if r["kind"] == "cloud-build":  # no target: what a new frame's Obstacles.from_points costs
+            out.append(f"{r['case']:34s} {r['median_us'] / 1e3:8.3f}ms {r['min_us'] / 1e3:8.3f}ms {'-':>9s} "
+                       f"{r.get('rounds', 0):6d} {r.get('loadavg_1min', float('nan')):5.2f}  -")
+            continue
         if r["kind"] == "cloud-step":
             med, low, target = r["median_us"] / 1e3, r["min_us"] / 1e3, CLOUD_TARGET_US / 1e3
             unit, cpu = "ms", "-"
