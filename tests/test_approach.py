@@ -129,12 +129,14 @@ def test_safe_preset_collides_10x_less_than_without_avoidance(safe_batch, mode):
 
 
 #: Measured on 2026-12-14 (``cobot-avoid approach --seeds 0:200 --obstacle sphere --law none,paper,safe
-#: --task hold --speed 0.1:0.5 --aim beyond-shoulder --redraw-base --lead-time 0``): the safe preset touches the
-#: meshes in 8, 7 and 7 of 200 throws (4.0 / 3.5 / 3.5 %, modes I / II / III), the paper preset in 106-114, the
-#: still arm in 200. The 0.5-1 % of the first version of the study were measured before the judge detected a
-#: sphere inside a link and before the smooth law; the same rate was already there at the start of that day
-#: (seeds 0:20: 1/20). The target stays the specification; the cause is open (issue 10's note).
-SAFE_RATE_MISSED = "safe preset: 4.0 / 3.5 / 3.5 % contacts at <= 0.5 m/s over 200 throws (target <= 1 %)"
+#: --task hold --speed 0.1:0.5 --aim beyond-shoulder --redraw-base --lead-time 0``): the safe preset touched the
+#: meshes in 8, 7 and 7 of 200 throws (modes I / II / III) in the morning; 5, 5 and 7 after the braking planned a
+#: reaction time and the solve became exact (issue 10's note: the remaining contacts are arms pinned between the
+#: obstacle and their own links, the floor or their joint speed limits); the paper preset 106-114, the still arm
+#: 200. The target stays the specification.
+SAFE_RATE_MISSED = (
+    "safe preset: 2.5 / 2.5 / 3.5 % contacts at <= 0.5 m/s over 200 throws (target <= 1 %): arms pinned between "
+    "the obstacle and their own links or their speed limits (issue 10 note)")
 
 
 @pytest.mark.slow
