@@ -504,9 +504,9 @@ def test_the_safe_preset_and_the_limits_run_compiled(overrides):
     assert kernel is not None, why
     assert Controller(ROBOT, Params.preset("safe", **overrides), "I").backend == "kernel"
     assert Controller(ROBOT, Params.preset("safe"), "I").backend == "kernel"
-    # the ISO/TS 15066 monitor stays numpy-only, floor or not
-    kernel, why = _kernel_for(ROBOT, Params.preset("safe+ssm"))
-    assert kernel is None and "separation" in why
+    # the ISO/TS 15066 monitor is compiled too (issue 9, tests/test_kernel_ssm.py), floor and self pairs included
+    kernel, why = _kernel_for(ROBOT, Params.preset("safe+ssm", **overrides))
+    assert kernel is not None, why
 
 
 def test_a_kernel_built_with_other_constants_is_refused():

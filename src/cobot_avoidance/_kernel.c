@@ -3,10 +3,11 @@
  * controller.py (eqs. 4-17 of Chiriatti et al., Machines 2021), in one call, without allocations.
  *
  * It mirrors the Python phases, with the same names and in the same order (step()):
- *   kinematics -> task_term (shaped_task_rhs with limits) -> closest_pair -> contact (safety_radius,
- *   activation, repulsion_direction) -> extra_contacts (floor_candidates, self_candidates: the
- *   environment's pair sources) -> the law -> saturate (paper law) -> limit (track) -> pack
- * with two laws (layout.KERNEL_LAWS):
+ *   kinematics -> task_term (shaped_task_rhs with limits) -> separation (monitor: ISO/TS 15066 speed
+ *   and separation monitoring, the task scaled) -> closest_pair -> contact (safety_radius or
+ *   iso_radius, activation, repulsion_direction) -> extra_contacts (floor_candidates, self_candidates:
+ *   the environment's pair sources) -> the law -> saturate (paper and clik laws) -> limit (track) -> pack
+ * with three laws (layout.KERNEL_LAWS; clik: the task's q-dot alone, laws.ClikLaw):
  *   paper_law:  perturbation (+ escape) of the closest pair, eqs. (11), (14), (16);
  *   smooth_law: laws.SmoothLaw, the safe preset's: pairs (every engaged pair, at most SMOOTH_MAX_PAIRS,
  *               laws.strongest) -> smooth_rows (row_target, escape_target, hold_distance, the mode's
@@ -23,7 +24,7 @@
  *   then ns x 2:  the environment's data per segment: (the floor can approach it: 1/0, fitted capsule radius)
  *   then 1 + 2 x npairs: npairs, then the self pairs (distal segment, proximal segment), environment.SelfPairs
  * The floor is the plane z = prm[PRM_FLOOR_HEIGHT] (NaN: no floor); without self pairs npairs is 0.
- * `prm` follows layout.PARAMS (PRM_* in _layout.h); `out` follows layout.FIELDS (OUT_*).
+ * `prm` follows layout.PARAMS then layout.STEP_PARAMS (PRM_* in _layout.h); `out` follows layout.FIELDS (OUT_*).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -390,6 +391,7 @@ typedef struct {
 
 typedef struct {
     double r_inf, r_sup, v_inf, v_sup, r_min, v_rep, k_e, eps, lmax, qd_max, dt, floor_height;
+    double ssm_latency, ssm_stop_latency, ssm_margin, data_age; /* separation.py: [s], tau [s], M [m], age [s] */
 } Prm;
 
 /* Read the chain header; returns 0 if the sizes are consistent with `len`. */
@@ -432,7 +434,8 @@ static int parse_chain(const double *c, Py_ssize_t len, Chain *ch)
 static Prm parse_prm(const double *p)
 {
     Prm r = {p[PRM_R_INF], p[PRM_R_SUP], p[PRM_V_INF], p[PRM_V_SUP], p[PRM_R_MIN], p[PRM_V_REP],
-             p[PRM_K_E], p[PRM_EPS], p[PRM_LAMBDA_MAX], p[PRM_QD_MAX], p[PRM_DT], p[PRM_FLOOR_HEIGHT]};
+             p[PRM_K_E], p[PRM_EPS], p[PRM_LAMBDA_MAX], p[PRM_QD_MAX], p[PRM_DT], p[PRM_FLOOR_HEIGHT],
+             p[PRM_SSM_LATENCY], p[PRM_SSM_STOP_LATENCY], p[PRM_SSM_MARGIN], p[PRM_DATA_AGE]};
     return r;
 }
 
@@ -1203,6 +1206,11 @@ typedef struct {
     const double *joint_range;                  /* 3 nj: lower, upper [rad], braking deceleration [rad/s^2] */
     int mode, avoidance, relative, scale, law, limits, qdd_finite;
     double delay;                               /* limits.reaction_time, [s] (0 without limits) */
+    int ssm, iso;                               /* layout.KERNEL_SSM code; radius_model "iso15066" */
+    const double *person;                       /* M + K: 1 for a person's limb (kind "human:*"); NULL: none */
+    const double *decel;                        /* nj: separation.StopData.deceleration, [rad/s^2] */
+    double reaction;                            /* T_r of eq. (1): dt + data age + ssm_latency, [s] */
+    double region;                              /* controller._region: r_sup, or ISO_RADIUS_MAX with iso15066 [m] */
     Kinematics k;
     TaskTerm task;
     Segments sg;
@@ -1236,10 +1244,213 @@ static void contact_jacobian(const Step *st, Contact *c)
     c->jacobian = 1;
 }
 
+/* ----------------------------------------------------------------------------------------------
+ * Speed and separation monitoring, ISO/TS 15066 eq. (1) (separation.py, controller._monitor and
+ * controller._iso_radius)
+ * -------------------------------------------------------------------------------------------- */
+
+/* Whether obstacle m is a person's limb (kind "human:*"). */
+static int is_person(const Step *st, Py_ssize_t m) { return st->person != NULL && st->person[m] != 0.0; }
+
+/* T_dec = D = max_j |qd_j| / alpha_j of the stop, in [s] (separation._motion_terms). */
+static double stop_duration(const Step *st, const double *qd)
+{
+    double D = 0.0;
+    for (int j = 0; j < st->ch->nj; j++) {
+        const double t = fabs(qd[j]) / st->decel[j];
+        D = t > D ? t : D;
+    }
+    return D;
+}
+
+/* separation._motion_terms of one row n^T J_0p: w = max(0, n^T J qd), the speed of P_r towards the
+ * obstacle, and B = sum_j max(0, (n^T J)_j qd_j), in [m/s]. */
+static void motion_terms(const double *row, const double *qd, int nj, double *w, double *B)
+{
+    double sum = 0.0, positive = 0.0;
+    for (int j = 0; j < nj; j++) {
+        const double c = row[j] * qd[j];
+        sum += c;
+        positive += c > 0.0 ? c : 0.0;
+    }
+    *w = sum > 0.0 ? sum : 0.0;
+    *B = positive;
+}
+
+/* separation.human_speeds of one pair: v_h in [m/s], ISO 13855's 2.0 m/s within REACH_DISTANCE_M else
+ * 1.6 m/s, or the measured approach speed if larger, for a person; the measured speed (>= 0) otherwise. */
+static double human_speed(double approach, double distance, int person)
+{
+    const double measured = approach > 0.0 ? approach : 0.0;
+    const double iso = distance < REACH_DISTANCE_M ? REACHING_SPEED_M_S : WALKING_SPEED_M_S;
+    return person && iso > measured ? iso : measured;
+}
+
+/* separation.largest_feasible: the largest x >= 0 with a2 x^2 + a1 x + a0 <= 0 (a2, a1 >= 0). */
+static double largest_feasible(double a2, double a1, double a0)
+{
+    const double disc = a1 * a1 - 4.0 * a2 * a0;
+    const double denom = a1 + sqrt(disc > 0.0 ? disc : 0.0);
+    if (a0 > 0.0)
+        return 0.0;
+    return denom > 0.0 ? -2.0 * a0 / denom : INFINITY;
+}
+
+/* S_p(1) of eq. (1), in [m]: v_h (T_r + tau + D) + w T_r + B tau + B D / 2 + M
+ * (separation.protective_separation at s = 1). */
+static double protective_separation(const Step *st, double v_h, double w, double B, double D)
+{
+    const double tau = st->prm->ssm_stop_latency, tr = st->reaction;
+    return v_h * (tr + tau + D) + w * tr + B * tau + B * D / 2.0 + st->prm->ssm_margin;
+}
+
+/* separation.speed_scales of one pair: the largest s in [0, 1] with S_p(s) <= d. */
+static double speed_scale(const Step *st, double distance, double v_h, double w, double B, double D)
+{
+    const double tau = st->prm->ssm_stop_latency, tr = st->reaction;
+    const double s = largest_feasible(0.5 * B * D, v_h * D + w * tr + B * tau,
+                                      v_h * (tr + tau) + st->prm->ssm_margin - distance);
+    return s < 1.0 ? s : 1.0;
+}
+
+/* The row n^T J_0p with n-hat from P_r towards the obstacle (-normal), eq. (1)'s w and B. */
+static void normal_row(const double *normal, const double *J0p, int nj, double *row)
+{
+    for (int j = 0; j < nj; j++)
+        row[j] = -normal[0] * J0p[j] + -normal[1] * J0p[nj + j] + -normal[2] * J0p[2 * nj + j];
+}
+
+/* Obstacles.speed_bounds of obstacle m: a capsule's faster end; a box's centre speed plus |w| times its
+ * half diagonal, in [m/s]. */
+static double speed_bound(const ObstacleSet *o, Py_ssize_t m)
+{
+    if (m < o->M) {
+        const double a = sqrt(dot3(o->va + 3 * m, o->va + 3 * m)), b = sqrt(dot3(o->vb + 3 * m, o->vb + 3 * m));
+        return a > b ? a : b;
+    }
+    const Py_ssize_t k = m - o->M;
+    const double *v = o->bv + 3 * k, *w = o->bw + 3 * k, *h = o->bh + 3 * k;
+    return sqrt(dot3(v, v)) + sqrt(dot3(w, w)) * sqrt(dot3(h, h));
+}
+
+/* d_o of segment s (its capsule's surface) and obstacle m (Obstacles.distances less the link radius), in
+ * [m]; P_r's position along the segment in *x. */
+static double pair_distance(const Step *st, int s, Py_ssize_t m, double *x)
+{
+    const ObstacleSet *o = st->obs;
+    const Segments *sg = &st->sg;
+    double t, w[3], n[3];
+    if (m < o->M) {
+        const double d = o->spheres ? segment_point(sg, s, o->a + 3 * m, x)
+                                    : segment_segment(sg->a[s], sg->dl[s], sg->len2[s], o->a + 3 * m, o->b + 3 * m, x, &t);
+        return d - o->r[m] - st->link_r[s];
+    }
+    const Py_ssize_t k = m - o->M;
+    return segment_box(sg->a[s], sg->dl[s], o->bc + 3 * k, o->bR + 9 * k, o->bh + 3 * k, x, w, n) - st->link_r[s];
+}
+
+/* controller._monitor's choice for segment s: the watched obstacle (a person, or moving faster than
+ * STILL_SPEED) of least margin d - v_bound * horizon, the first on ties; -1 if none is watched. */
+static Py_ssize_t watched_obstacle(const Step *st, int s, double horizon, double *distance, double *x)
+{
+    const ObstacleSet *o = st->obs;
+    Py_ssize_t worst = -1;
+    double least = INFINITY;
+    for (Py_ssize_t m = 0; m < o->M + o->K; m++) {
+        const int person = is_person(st, m);
+        const double v = speed_bound(o, m);
+        if (!person && !(v > STILL_SPEED))
+            continue;
+        double xm, d = pair_distance(st, s, m, &xm);
+        const double margin = d - (person && REACHING_SPEED_M_S > v ? REACHING_SPEED_M_S : v) * horizon;
+        if (worst < 0 || margin < least) {
+            worst = m;
+            least = margin;
+            *distance = d;
+            *x = xm;
+        }
+    }
+    return worst;
+}
+
+/* controller._monitor and separation.monitor for the candidate qd [rad/s]: for every segment (the base
+ * included) its watched obstacle within SSM_RANGE, P_r, its witness, n-hat, n^T J_0p, v_h (ISO 13855);
+ * *scale the least speed scale of the pairs, *gap d - S_p(1) of the most limiting pair (the least
+ * scale's when it is below 1, else the least gap's). Returns the number of pairs (0: scale 1, gap inf). */
+static int monitor(const Step *st, const double *qd, double *scale, double *gap)
+{
+    const int nj = st->ch->nj;
+    const double D = stop_duration(st, qd), horizon = st->reaction + st->prm->ssm_stop_latency + D;
+    double least_gap = INFINITY, gap_at_least = INFINITY;
+    int pairs = 0;
+    *scale = INFINITY;
+    for (int s = 0; s < st->ch->ns; s++) {
+        double d, x, point[3], po[3], normal[3], vel[3], J0p[3 * NJ_MAX], row[NJ_MAX], w, B;
+        const Py_ssize_t m = watched_obstacle(st, s, horizon, &d, &x);
+        if (m < 0 || !(d < SSM_RANGE))
+            continue;
+        for (int i = 0; i < 3; i++)
+            point[i] = st->sg.a[s][i] + x * st->sg.dl[s][i];
+        witness(st->obs, m, point, po, normal, vel);
+        point_jacobian(&st->k, nj, st->sg.joint[s], point, J0p);
+        normal_row(normal, J0p, nj, row);
+        motion_terms(row, qd, nj, &w, &B);
+        const double v_h = human_speed(dot3(normal, vel), d, is_person(st, m));
+        const double sc = speed_scale(st, d, v_h, w, B, D), g = d - protective_separation(st, v_h, w, B, D);
+        if (pairs == 0 || sc < *scale) {
+            *scale = sc;
+            gap_at_least = g;
+        }
+        least_gap = pairs == 0 || g < least_gap ? g : least_gap;
+        pairs++;
+    }
+    if (pairs == 0) {
+        *scale = 1.0;
+        *gap = INFINITY;
+        return 0;
+    }
+    *gap = *scale < 1.0 ? gap_at_least : least_gap;
+    return pairs;
+}
+
+/* The separation phase of controller._step_numpy: the monitor on the task's q-dot (not on obstacle data
+ * that is not finite: the step stops then), the scale (mode "stop": 0 unless 1), and the task's rhs and
+ * q-dot scaled by it; the scale and the gap in *scale, *gap. */
+static void separation(Step *st, int nonfinite, double *scale, double *gap)
+{
+    double s;
+    *scale = 1.0;
+    *gap = INFINITY;
+    if (st->ssm == SSM_OFF || nonfinite || st->obs->M + st->obs->K == 0 || monitor(st, st->task.qd, &s, gap) == 0)
+        return;
+    *scale = st->ssm == SSM_SCALE ? s : (double)(s >= 1.0);
+    if (!(*scale < 1.0))
+        return;
+    for (int i = 0; i < 6; i++)
+        st->task.xdot[i] = *scale * st->task.xdot[i];
+    for (int j = 0; j < st->ch->nj; j++)
+        st->task.qd[j] = *scale * st->task.qd[j];
+}
+
+/* controller._iso_radius: r = S_p(1) of the pair for the arm's current motion (the previous command),
+ * eq. (1), within [r_inf, ISO_RADIUS_MAX], in [m]; c->normal points from the obstacle towards P_r. */
+static double iso_radius(const Step *st, Contact *c)
+{
+    const int nj = st->ch->nj;
+    double row[NJ_MAX], w, B;
+    contact_jacobian(st, c);
+    const double v_h = human_speed(dot3(c->normal, c->velocity), c->distance, is_person(st, c->obstacle));
+    normal_row(c->normal, c->J0p, nj, row);
+    motion_terms(row, st->last_qd, nj, &w, &B);
+    double r = protective_separation(st, v_h, w, B, stop_duration(st, st->last_qd));
+    r = r > st->prm->r_inf ? r : st->prm->r_inf;
+    return r < ISO_RADIUS_MAX ? r : ISO_RADIUS_MAX;
+}
+
 /* controller._contact without the direction: P_r at x on segment s, obstacle m's witness P_o, its
  * normal and velocity (relative to P_r under the previous command with radius_speed "relative", which
- * needs J_0p; otherwise contact_jacobian computes it when the contact is used), r (Fig. 4a) and a_v
- * (eq. 13; 0 with avoidance off). */
+ * needs J_0p; otherwise contact_jacobian computes it when the contact is used), r (Fig. 4a, or
+ * iso_radius with radius_model "iso15066") and a_v (eq. 13; 0 with avoidance off). */
 static void contact(const Step *st, int s, Py_ssize_t m, double distance, double x, Contact *c)
 {
     const int nj = st->ch->nj;
@@ -1259,7 +1470,7 @@ static void contact(const Step *st, int s, Py_ssize_t m, double distance, double
         for (int i = 0; i < 3; i++)
             c->velocity[i] -= dot_n(c->J0p + i * nj, st->last_qd, nj);
     }
-    c->radius = safety_radius(sqrt(dot3(c->velocity, c->velocity)), st->prm);
+    c->radius = st->iso ? iso_radius(st, c) : safety_radius(sqrt(dot3(c->velocity, c->velocity)), st->prm);
     c->activation = st->avoidance ? activation(distance, c->radius, st->prm->r_min) : 0.0;
 }
 
@@ -1369,7 +1580,7 @@ static int extra_contacts(const Step *st, Contact *out)
 {
     Candidate cand[EXTRA_MAX];
     const int nj = st->ch->nj;
-    const double below = st->prm->r_sup;
+    const double below = st->region;
     int nc = floor_candidates(st, below, cand);
     nc += self_candidates(st, below, cand + nc);
     const long long first = (long long)st->ch->ns * (long long)(st->obs->M + st->obs->K);
@@ -1479,7 +1690,7 @@ static int cannot_enter(const Step *st, const Strongest *h, int s, Py_ssize_t m,
     if (h->count < SMOOTH_MAX_PAIRS)
         return 0;
     const Contact *weakest = &h->pool[h->heap[0]];
-    double most = activation(d_lower, st->prm->r_sup, st->prm->r_min);
+    double most = activation(d_lower, st->region, st->prm->r_min);
     if (most != weakest->activation)
         return most < weakest->activation;
     return weakest->order < pair_order(st, s, m);
@@ -1489,7 +1700,7 @@ static int cannot_enter(const Step *st, const Strongest *h, int s, Py_ssize_t m,
 static void candidate(const Step *st, Strongest *h, int s, Py_ssize_t m, double d, double x)
 {
     Contact c;
-    if (!(d < st->prm->r_sup) || cannot_enter(st, h, s, m, d))
+    if (!(d < st->region) || cannot_enter(st, h, s, m, d))
         return;
     contact(st, s, m, d, x, &c);
     if (c.activation > 0.0)
@@ -1507,7 +1718,7 @@ SCAN_INLINE void capsule_pairs(const Step *st, Strongest *h, Search *se, Py_ssiz
     capsule_bound(o, m, c, &half);
     for (int s = 0; s < st->ch->ns; s++) {
         double limit = search_limit(se, sg->movable[s], ro, link_r[s]) + slack;
-        double reach = st->prm->r_sup + ro + link_r[s] + slack;
+        double reach = st->region + ro + link_r[s] + slack;
         int collect = h && sg->movable[s];
         double bound = collect && reach > limit ? reach : limit; /* dist >= 0 here */
         if (!(bound > 0.0) || far_apart(sg, s, c, half, bound))
@@ -1551,7 +1762,7 @@ static double block_bound(const Step *st, Py_ssize_t b)
 /* Block b's members through capsule_pairs, unless its bound exceeds what could change the search. */
 static void block_pairs(const Step *st, Strongest *h, Search *se, Py_ssize_t b, double bound)
 {
-    double above = h && st->prm->r_sup > se->best ? st->prm->r_sup : se->best;
+    double above = h && st->region > se->best ? st->region : se->best;
     if (bound > above + CLOUD_SLACK)
         return;
     const double *blk = st->obs->blocks + BLOCK_FIELDS * b;
@@ -1597,7 +1808,7 @@ static void far_box_pairs(const Step *st, Strongest *h)
         double half = sqrt(dot3(hh, hh)), x, w[3], n[3];
         for (int s = 0; s < st->ch->ns; s++) {
             double lr = st->link_r[s];
-            if (!sg->movable[s] || box_far_apart(sg, s, bc, half, st->prm->r_sup + lr))
+            if (!sg->movable[s] || box_far_apart(sg, s, bc, half, st->region + lr))
                 continue;
             double lower = segment_point(sg, s, bc, &x) - half - lr;
             if (lower <= st->prm->r_min || cannot_enter(st, h, s, o->M + kb, lower))
@@ -1615,7 +1826,7 @@ static int near_box_pair(const Step *st, const Strongest *h, int s, Py_ssize_t k
     const Segments *sg = &st->sg;
     const double *bc = st->obs->bc + 3 * kb, lr = st->link_r[s];
     double x;
-    if (!sg->movable[s] || box_far_apart(sg, s, bc, half, st->prm->r_sup + lr))
+    if (!sg->movable[s] || box_far_apart(sg, s, bc, half, st->region + lr))
         return 0;
     double lower = segment_point(sg, s, bc, &x) - half - lr;
     return lower <= st->prm->r_min && !cannot_enter(st, h, s, st->obs->M + kb, lower);
@@ -2313,9 +2524,10 @@ static double *array_data(PyObject *obj, Py_ssize_t n, int writable, const char 
 
 enum {
     A_CHAIN, A_PRM, A_LINK_R, A_Q, A_PD, A_RD, A_VD, A_WD, A_CAP_A, A_CAP_B, A_CAP_VA, A_CAP_VB, A_CAP_R,
-    A_BOX_C, A_BOX_R, A_BOX_H, A_BOX_V, A_BOX_W, A_CLOUD_BLOCKS, A_CLOUD_ORDER, A_QDD_MAX, A_QDDD_MAX, A_JOINT_RANGE, A_LAST, A_OUT, N_ARRAYS
+    A_BOX_C, A_BOX_R, A_BOX_H, A_BOX_V, A_BOX_W, A_CLOUD_BLOCKS, A_CLOUD_ORDER, A_QDD_MAX, A_QDDD_MAX, A_JOINT_RANGE,
+    A_PERSON, A_STOP_DECEL, A_LAST, A_OUT, N_ARRAYS
 };
-#define N_FLAGS 6
+#define N_FLAGS 8
 
 /* The arrays (checked float64 and C-contiguous, their sizes where fixed) and the flags of step(). */
 static int read_args(PyObject *const *argv, Py_ssize_t argc, double **ptr, Py_ssize_t *len, int *flag)
@@ -2326,9 +2538,9 @@ static int read_args(PyObject *const *argv, Py_ssize_t argc, double **ptr, Py_ss
                                           "obstacles.radii", "boxes.centres", "boxes.rotations", "boxes.half_extents",
                                           "boxes.velocities", "boxes.angular_velocities", "cloud.blocks", "cloud.order",
                                           "qdd_max", "qddd_max",
-                                          "joint_range", "last_out", "out"};
+                                          "joint_range", "person", "stop_deceleration", "last_out", "out"};
     Py_ssize_t sizes[N_ARRAYS] = {-1, PRM_SIZE, -1, -1, 3, 9, 3, 3, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1,
-                                  -1, -1, -1, OUT_SIZE, OUT_SIZE};
+                                  -1, -1, -1, -1, -1, OUT_SIZE, OUT_SIZE};
     if (argc != N_ARRAYS + N_FLAGS) {
         PyErr_Format(PyExc_TypeError, "step() takes %d arguments", N_ARRAYS + N_FLAGS);
         return -1;
@@ -2391,7 +2603,7 @@ static int parse_obstacles(PyObject *const *argv, double *const *ptr, const Py_s
 }
 
 /* The state, target, limits and flags of step() into `st` (its arrays' sizes already checked). */
-static void fill_step(Step *st, double *const *ptr, const int *flag)
+static void fill_step(Step *st, double *const *ptr, const Py_ssize_t *len, const int *flag)
 {
     st->q = ptr[A_Q];
     st->p_d = ptr[A_PD];
@@ -2411,6 +2623,12 @@ static void fill_step(Step *st, double *const *ptr, const int *flag)
     st->scale = flag[3];
     st->law = flag[4];
     st->limits = flag[5];
+    st->ssm = flag[6];
+    st->iso = flag[7];
+    st->person = len[A_PERSON] > 0 ? ptr[A_PERSON] : NULL;
+    st->decel = ptr[A_STOP_DECEL];
+    st->reaction = st->prm->dt + st->prm->data_age + st->prm->ssm_latency;
+    st->region = st->iso ? ISO_RADIUS_MAX : st->prm->r_sup;
     st->qdd_finite = 1;
     for (int j = 0; j < st->ch->nj; j++)
         st->qdd_finite &= isfinite(st->qdd_max[j]) != 0;
@@ -2432,22 +2650,30 @@ static int parse_step(PyObject *const *argv, Py_ssize_t argc, Step *st, Chain *c
     }
     const int nj = ch->nj;
     if (len[A_Q] != nj || len[A_LINK_R] != ch->ns || len[A_QDD_MAX] != nj || len[A_QDDD_MAX] != nj
-        || len[A_JOINT_RANGE] != 3 * nj) {
-        PyErr_Format(PyExc_TypeError, "q, qdd_max, qddd_max: expected %d values, joint_range %d, link_r %d", nj,
-                     3 * nj, ch->ns);
+        || len[A_JOINT_RANGE] != 3 * nj || len[A_STOP_DECEL] != nj) {
+        PyErr_Format(PyExc_TypeError, "q, qdd_max, qddd_max, stop_deceleration: expected %d values, joint_range %d, "
+                     "link_r %d", nj, 3 * nj, ch->ns);
         return -1;
     }
     if (parse_obstacles(argv, ptr, len, obs) != 0)
         return -1;
-    if (flag[4] != LAW_PAPER && flag[4] != LAW_SMOOTH) {
+    if (len[A_PERSON] != 0 && len[A_PERSON] != obs->M + obs->K) {
+        PyErr_SetString(PyExc_TypeError, "person: expected one flag per obstacle (capsules, then boxes) or none");
+        return -1;
+    }
+    if (flag[4] != LAW_PAPER && flag[4] != LAW_SMOOTH && flag[4] != LAW_CLIK) {
         PyErr_SetString(PyExc_ValueError, "law: unknown code (layout.KERNEL_LAWS)");
+        return -1;
+    }
+    if (flag[6] != SSM_OFF && flag[6] != SSM_STOP && flag[6] != SSM_SCALE) {
+        PyErr_SetString(PyExc_ValueError, "ssm: unknown code (layout.KERNEL_SSM)");
         return -1;
     }
     *prm = parse_prm(ptr[A_PRM]);
     st->ch = ch;
     st->prm = prm;
     st->obs = obs;
-    fill_step(st, ptr, flag);
+    fill_step(st, ptr, len, flag);
     *out = ptr[A_OUT];
     return 0;
 }
@@ -2518,8 +2744,8 @@ static const Contact *law_contacts(Step *st, Strongest *heap, Contact *closest, 
 }
 
 /* The law's q-dot made safe to send: qd_raw its copy, a non-finite command replaced by zero (returns
- * bit 1 of the flags then), saturated for the paper law (the smooth law keeps q-dot within the bounds
- * itself and set *saturated). */
+ * bit 1 of the flags then), saturated for the paper and clik laws (the smooth law keeps q-dot within
+ * the bounds itself and set *saturated). */
 static int sendable(const Step *st, double *qd, double *qd_raw, int *saturated)
 {
     const int nj = st->ch->nj;
@@ -2530,7 +2756,7 @@ static int sendable(const Step *st, double *qd, double *qd_raw, int *saturated)
     }
     if (bad)
         memset(qd, 0, sizeof(double) * NJ_MAX);
-    if (st->law == LAW_PAPER)
+    if (st->law != LAW_SMOOTH)
         *saturated = saturate(qd, nj, st->prm->qd_max, st->scale);
     return bad ? 2 : 0;
 }
@@ -2560,7 +2786,7 @@ static void step(Step *st, double *out)
 {
     Contact closest, extras[EXTRA_MAX]; /* the obstacle pair's contact; the environment's (floor, self) */
     Strongest heap;                     /* the smooth law's pairs */
-    double qd[NJ_MAX], qd_raw[NJ_MAX], a_v;
+    double qd[NJ_MAX], qd_raw[NJ_MAX], a_v = 0.0, scale, gap;
     int saturated = 0, nonfinite = obstacle_set_flags(st->obs);
     if (!finite_state(st)) {
         pack_nonfinite(out, nonfinite);
@@ -2570,19 +2796,24 @@ static void step(Step *st, double *out)
     task_term(&st->k, st->ch->nj, st->p_d, st->R_d, st->v_d, st->w_d, st->prm, st->qdd_max, st->qdd_finite,
               st->law == LAW_SMOOTH && st->limits, st->delay, &st->task);
     segments_of(st->ch, &st->k, &st->sg);
+    separation(st, nonfinite, &scale, &gap); /* ISO/TS 15066 */
     const Contact *law_closest = law_contacts(st, &heap, &closest, extras);
     if (st->law == LAW_SMOOTH)
         a_v = smooth_law(st, &heap, qd, &saturated);
-    else
+    else if (st->law == LAW_PAPER)
         a_v = paper_law(st, law_closest, qd);
+    else /* laws.ClikLaw: the task alone */
+        memcpy(qd, st->task.qd, sizeof(double) * (size_t)st->ch->nj);
     nonfinite |= sendable(st, qd, qd_raw, &saturated);
     limits_and_pack(st, qd, qd_raw, &closest, law_closest, a_v, saturated, nonfinite, out);
+    out[OUT_SPEED_SCALE] = scale;
+    out[OUT_SSM_GAP] = gap;
 }
 
 /*
  * step(chain, prm, link_r, q, p_d, R_d, v_d, w_d, cap_a, cap_b, cap_va, cap_vb, cap_r, box_c, box_R, box_h,
- *      box_v, box_w, cloud_blocks, cloud_order, qdd_max, qddd_max, joint_range, last_out, out, mode, avoidance,
- *      relative, scale, law, limits)
+ *      box_v, box_w, cloud_blocks, cloud_order, qdd_max, qddd_max, joint_range, person, stop_deceleration,
+ *      last_out, out, mode, avoidance, relative, scale, law, limits, ssm, iso)
  * Capsules (M): ends a, b (M x 3; b may be the same array as a: spheres), their velocities, radii (M);
  * cloud_blocks, cloud_order: the capsules' clouds.CloudIndex (empty: none; used only while it and the
  * capsules' arrays are read-only, see cloud_pairs);
@@ -2590,8 +2821,12 @@ static void step(Step *st, double *out)
  * velocities, read in place; qdd_max, qddd_max: the joints' acceleration and jerk limits (nj each, inf:
  * none); joint_range: the joints' lower and upper position limits and braking decelerations (nj each,
  * controller._joint_range). last_out: the previous result vector (its q-dot feeds the relative-speed
- * ramp, its q-dot and q-ddot the limits stage); out: written. law: LAW_PAPER or LAW_SMOOTH (layout.KERNEL_LAWS); limits:
- * 1 to apply the limits stage (and, for the smooth law, shape the feedback terms).
+ * ramp, its q-dot and q-ddot the limits stage); out: written. law: LAW_PAPER, LAW_SMOOTH or LAW_CLIK
+ * (layout.KERNEL_LAWS); limits: 1 to apply the limits stage (and, for the smooth law, shape the feedback
+ * terms). Speed and separation monitoring: person: one flag per obstacle (capsules, then boxes), 1 for a
+ * person's limb (empty: none is); stop_deceleration: separation.StopData.deceleration (nj); ssm: SSM_OFF,
+ * SSM_STOP or SSM_SCALE (layout.KERNEL_SSM); iso: 1 for radius_model "iso15066" (r = S_p, the region
+ * ISO_RADIUS_MAX); prm[PRM_DATA_AGE]: the obstacle data's age, part of T_r.
  */
 static PyObject *kernel_step(PyObject *self, PyObject *const *argv, Py_ssize_t argc)
 {

@@ -397,8 +397,8 @@ class Controller:
         #: What the law's closest engaged pair was at the last step: ``"floor"``, ``"self:<segment>"``,
         #: ``"obstacle <k>"``, or ``None`` when nothing engaged it (the result's ``engaged`` slot).
         self.last_engaged: str | None = None
-        self._prm = np.array([np.nan if getattr(p, name) is None else getattr(p, name) for name in layout.PARAMS],
-                             dtype=float)  # floor_height None: NaN
+        self._prm = np.array([np.nan if getattr(p, name) is None else getattr(p, name) for name in layout.PARAMS]
+                             + [0.0] * len(layout.STEP_PARAMS), dtype=float)  # floor_height None: NaN; data_age
         self._qdd_max = np.ascontiguousarray(limits.resolve(p.qdd_max, self.robot.acceleration_limit, self.nv,
                                                             "qdd_max"), dtype=float)
         self._qddd_max = np.ascontiguousarray(limits.resolve(p.qddd_max, self.robot.jerk_limit, self.nv, "qddd_max"),
@@ -412,13 +412,17 @@ class Controller:
             self.robot.lower_limit[:self.nv], self.robot.upper_limit[:self.nv],
             limits.braking(self._qdd_max, self.robot.acceleration_limit)]), dtype=float)
         self._stop_data = separation.StopData.for_robot(self._qdd_max, p.ssm_stop_latency)
+        self._stop_decel = np.ascontiguousarray(self._stop_data.deceleration, dtype=float)  # the kernel's
+        self._person_of: tuple[tuple[str, ...] | None, np.ndarray] = (None, _NO_PERSON)  # kinds -> person flags
         self._region = p.r_sup if p.radius_model == "ramp" else separation.ISO_RADIUS_MAX
         self._age = 0.0  # age of this step's obstacle data, in [s] (now − stamp)
         # The kernel's flags: mode, avoidance, relative ramp, scale saturation, law (layout.KERNEL_LAWS; the
-        # hybrid priority law runs its far steps as the paper law), limits stage on.
+        # hybrid priority law runs its far steps as the paper law), limits stage on, speed and separation
+        # monitoring (layout.KERNEL_SSM), r = S_p (radius_model "iso15066").
         self._flags = ({Mode.I: 1, Mode.II: 2, Mode.III: 3}[self.mode], int(self.avoidance),
                        int(p.radius_speed == "relative"), int(p.saturation == "scale"),
-                       KERNEL_LAWS.index(p.law) if p.law in KERNEL_LAWS else 0, int(self._limits_on))
+                       KERNEL_LAWS.index(p.law) if p.law in KERNEL_LAWS else 0, int(self._limits_on),
+                       layout.KERNEL_SSM.index(p.ssm), int(p.radius_model == "iso15066"))
         kernel, why = _kernel_for(self.robot, p)
         if backend == "kernel" and kernel is None:
             raise InputError("backend", f"the compiled kernel cannot run this controller: {why}",
@@ -428,7 +432,8 @@ class Controller:
         # with backend "auto", the kernel (paper law, a_v = 0 there) runs those steps and numpy the rest.
         self._hybrid = False
         if (self.backend == "numpy" and backend == "auto" and p.law in ("priority", "smooth")
-                and p.qdd_max is None and p.qddd_max is None and not self._sources):  # floor, self: the paper law acts
+                and p.qdd_max is None and p.qddd_max is None and not self._sources  # floor, self: the paper law acts
+                and p.radius_model == "ramp"):  # (the hand-over test below is on r_sup)
             kernel, _ = _kernel_for(self.robot, replace(p, law="paper"))
             if kernel is not None:
                 self.backend, self._hybrid = "kernel+numpy", True
@@ -505,7 +510,9 @@ class Controller:
         if self._kernel_step is not None:
             if np.ndim(q) != 1:  # the kernel checks the size only: a (1, nv) q would pass there
                 raise InputError("q", f"has shape {np.shape(q)}", f"{self.nv} joint angles in rad (the robot's nv)")
-            mode, avoid, relative, scale, law, limits_on = self._flags
+            mode, avoid, relative, scale, law, limits_on, ssm, iso = self._flags
+            self._prm[_PRM_DATA_AGE] = self._age
+            person = self._person_flags(obstacles)
             bx = obstacles.boxes
             boxes = _NO_BOXES if bx is None else (bx.centres, bx.rotations, bx.half_extents, bx.velocities,
                                                    bx.angular_velocities)
@@ -515,8 +522,8 @@ class Controller:
                 self._kernel_step(self._chain, self._prm, self._link_r, q, target.position, target.rotation,
                                   target.linear_velocity, target.angular_velocity, obstacles.positions, obstacles.b,
                                   obstacles.velocities, obstacles.vb, obstacles.radii, *boxes, *index,
-                                  self._qdd_max, self._qddd_max, self._joint_range, self._last, out, mode, avoid,
-                                  relative, scale, law, limits_on)
+                                  self._qdd_max, self._qddd_max, self._joint_range, person, self._stop_decel,
+                                  self._last, out, mode, avoid, relative, scale, law, limits_on, ssm, iso)
             except TypeError:  # not float64 / not contiguous / wrong size: convert, validate, retry
                 args = _as_kernel_args((q, target.position, target.rotation, target.linear_velocity,
                                         target.angular_velocity, obstacles.positions, obstacles.velocities,
@@ -525,10 +532,10 @@ class Controller:
                     np.ascontiguousarray(obstacles.b, float), np.ascontiguousarray(obstacles.vb, float))
                 boxes = tuple(np.ascontiguousarray(a, dtype=float) for a in boxes)
                 self._kernel_step(self._chain, self._prm, self._link_r, *args[:6], b, args[6], vb, args[7], *boxes,
-                                  *_NO_INDEX, self._qdd_max, self._qddd_max, self._joint_range, self._last, out, mode,
-                                  avoid, relative, scale, law, limits_on)
+                                  *_NO_INDEX, self._qdd_max, self._qddd_max, self._joint_range, person,
+                                  self._stop_decel, self._last, out, mode, avoid, relative, scale, law, limits_on, ssm,
+                                  iso)
             self.last_repulsion = None
-            out[OUT_SPEED_SCALE], out[OUT_SSM_GAP] = 1.0, np.inf  # no monitoring in the kernel
             if self._hybrid:
                 self.last_repulsion = np.zeros(self.nv)
                 if (avoid and out[OUT_DISTANCE] < self.params.r_sup and not int(out[OUT_NONFINITE])
@@ -555,6 +562,16 @@ class Controller:
         out[OUT_CYCLE_TIME] = elapsed
         out[OUT_OVERRUN] = elapsed > self.params.dt
         return StepResult(out, self.nv)
+
+    def _person_flags(self, obstacles: Obstacles) -> np.ndarray:
+        """The kernel's person flags, one per obstacle (1.0 for a kind ``human:*``), empty when no
+        obstacle is labelled or monitoring and r = S_p are off; cached for the same ``kinds`` tuple."""
+        kinds = obstacles.kinds
+        if kinds is None or not (self._flags[6] or self._flags[7]):
+            return _NO_PERSON
+        if self._person_of[0] is not kinds:
+            self._person_of = (kinds, np.array([k.startswith("human:") for k in kinds], dtype=float))
+        return self._person_of[1]
 
     def _latch(self, fault: int, flags: int, stamp: float | None, now: float | None) -> int:
         """Update the protective-stop latch with this step's fault; returns the stop code to apply."""
@@ -904,7 +921,10 @@ _ONES = np.ones(layout.NJ_MAX)
 _ONES.setflags(write=False)
 _NO_BOXES = (np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)))
 _NO_INDEX = (np.zeros((0, 6)), np.zeros(0))  # no clouds.CloudIndex
-for _a in (*_NO_BOXES, *_NO_INDEX):
+_NO_PERSON = np.zeros(0)  # no obstacle is a person
+#: Where the controller writes the obstacle data's age into the kernel's parameter vector.
+_PRM_DATA_AGE = len(layout.PARAMS) + layout.STEP_PARAMS.index("data_age")
+for _a in (*_NO_BOXES, *_NO_INDEX, _NO_PERSON):
     _a.setflags(write=False)
 
 #: Laws the compiled step implements (declared in layout.py; the kernel's law code is the index).
@@ -930,8 +950,8 @@ def _kernel_for(robot: Robot, params: Params):
         return None, "the extension is not built (no C compiler at install time)"
     if params.law not in KERNEL_LAWS:
         return None, f"law {params.law!r} is only in the numpy backend"
-    if params.ssm != "off" or params.radius_model != "ramp":
-        return None, "speed and separation monitoring is only in the numpy backend"
+    if params.radius_model == "iso15066" and params.radius_speed == "relative":
+        return None, "r = S_p (radius_model iso15066) with radius_speed 'relative' is only in the numpy backend"
     if robot.nv > 6 and params.law == "paper":
         return None, "the null-space-first perturbation of a redundant arm (nv > 6) is only in the numpy backend"
     try:

@@ -56,7 +56,10 @@ FIELDS: tuple[tuple[str, int], ...] = (
 #: Order of the parameter vector the compiled step reads (``Params`` fields of the same names).
 #: ``floor_height`` is NaN when the floor is off (``None``).
 PARAMS: tuple[str, ...] = ("r_inf", "r_sup", "v_inf", "v_sup", "r_min", "v_rep", "k_e", "eps", "lambda_max", "qd_max",
-                           "dt", "floor_height")
+                           "dt", "floor_height", "ssm_latency", "ssm_stop_latency", "ssm_margin")
+#: Per-step values that follow the Params fields in the same vector (written by ``Controller.step``):
+#: ``data_age`` the age of the obstacle data, now − stamp, in [s] (0 without a clock), part of T_r.
+STEP_PARAMS: tuple[str, ...] = ("data_age",)
 
 #: Constants both backends use, declared here once.
 #: Below this distance from P_r, in [m], the obstacle's closest point gives no direction d̂_o.
@@ -83,7 +86,23 @@ BOX_TIE = 1e-12
 #: Faces whose depth is within this of the nearest one share the inside normal of a box, in [m].
 BOX_FACE_TIE = 1e-9
 #: Laws the compiled step implements; its ``law`` argument is the index in this tuple.
-KERNEL_LAWS: tuple[str, ...] = ("paper", "smooth")
+KERNEL_LAWS: tuple[str, ...] = ("paper", "smooth", "clik")
+#: Speed and separation monitoring modes (``Params.ssm``); the compiled step's ``ssm`` flag is the index.
+KERNEL_SSM: tuple[str, ...] = ("off", "stop", "scale")
+#: Speed and separation monitoring (:mod:`cobot_avoidance.separation`): a pair is checked below this
+#: separation, in [m] (2.0 m/s over a reaction and stop of 0.5 s plus a 1 m/s arm's stopping distance is
+#: about 1.3 m); an obstacle that is not a person and whose every point moves slower than STILL_SPEED
+#: [m/s] is not monitored (a still object cannot hurt anyone, the avoidance law keeps the arm off it); the
+#: safety radius r = S_p of ``radius_model = "iso15066"`` is at most ISO_RADIUS_MAX [m] (the region of
+#: influence never reaches farther).
+SSM_RANGE = 2.0
+STILL_SPEED = 1e-3
+ISO_RADIUS_MAX = 1.0
+#: ISO 13855's approach speeds of a person, in [m/s]: K = 1600 mm/s for the whole body, 2000 mm/s for a
+#: hand or arm within REACH_DISTANCE_M [m] (500 mm, also the floor of the distance with 1600).
+WALKING_SPEED_M_S = 1.6
+REACHING_SPEED_M_S = 2.0
+REACH_DISTANCE_M = 0.5
 #: The smooth law (:class:`cobot_avoidance.laws.SmoothLaw`): weight of a fully active repulsion row
 #: (and of the mode's rows) against the task; the task can bend a fully active row's normal speed by
 #: about 1/W of what it asks (1 %).
@@ -140,7 +159,8 @@ KERNEL_CONSTANTS: tuple[str, ...] = ("DIRECTION_EPS", "DROP_RCOND", "RHO_BLOCKED
                                      "PARALLEL_TOL", "BOX_TIE", "BOX_FACE_TIE", "PRIORITY_WEIGHT", "SMOOTH_MAX_PAIRS",
                                      "NEWTON_ITERATIONS", "NEWTON_TOL", "ARMIJO", "MIN_STEP", "LSTSQ_RCOND",
                                      "BRAKING_SHARE", "LIMITED_TOL", "FLOOR_CODE", "SELF_CODE", "IMMOBILE_ROW",
-                                     "SELF_GAP_EPS", "SELF_PAIRS_MAX")
+                                     "SELF_GAP_EPS", "SELF_PAIRS_MAX", "SSM_RANGE", "STILL_SPEED", "ISO_RADIUS_MAX",
+                                     "WALKING_SPEED_M_S", "REACHING_SPEED_M_S", "REACH_DISTANCE_M")
 
 
 def constants() -> tuple[tuple[str, float | int], ...]:
@@ -163,9 +183,9 @@ def c_header() -> str:
     entries = ", ".join(f'{{"{name}", {off}, {size}}}' for name, (off, size) in offsets().items())
     lines.append(f"#define OUT_LAYOUT_ENTRIES {entries}")
     lines.append(f"#define OUT_NFIELDS {len(FIELDS)}")
-    for i, name in enumerate(PARAMS):
+    for i, name in enumerate(PARAMS + STEP_PARAMS):
         lines.append(f"#define PRM_{name.upper()} {i}")
-    lines.append(f"#define PRM_SIZE {len(PARAMS)}")
+    lines.append(f"#define PRM_SIZE {len(PARAMS) + len(STEP_PARAMS)}")
     for name, value in constants():
         lines.append(f"#define {name} {value!r}")
     entries = ", ".join(f'{{"{name}", {name}}}' for name, _ in constants())
@@ -175,6 +195,8 @@ def c_header() -> str:
         lines.append(f"#define LAW_{name.upper()} {i}")
     lines.append("#define LAW_ENTRIES " + ", ".join(f'"{name}"' for name in KERNEL_LAWS))
     lines.append(f"#define N_LAWS {len(KERNEL_LAWS)}")
+    for i, name in enumerate(KERNEL_SSM):
+        lines.append(f"#define SSM_{name.upper()} {i}")
     lines.append("#endif")
     return "\n".join(lines) + "\n"
 

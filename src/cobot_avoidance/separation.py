@@ -39,15 +39,11 @@ __all__ = ["ISO_RADIUS_MAX", "REACHING_SPEED_M_S", "SSM_RANGE", "STILL_SPEED", "
            "largest_feasible", "monitor", "protective_separation", "speed_scales", "WALKING_SPEED_M_S"]
 from .safety.stopping import StopModel
 
-#: Separation below which a pair is checked at all, in [m]: beyond it no S_p of an arm is reached
-#: (2.0 m/s over a reaction and stop of 0.5 s plus a 1 m/s arm's stopping distance is about 1.3 m).
-SSM_RANGE = 2.0
-#: An obstacle that is not a person and whose every point moves slower than this, in [m/s], is not
-#: monitored: a still object cannot hurt anyone, and the avoidance law keeps the arm off it.
-STILL_SPEED = 1e-3
-#: Largest safety radius r with ``radius_model = "iso15066"``, in [m]: the region of influence never
-#: reaches farther (S_p itself may; the monitor checks it up to :data:`SSM_RANGE`).
-ISO_RADIUS_MAX = 1.0
+#: SSM_RANGE: separation below which a pair is checked at all, in [m]; STILL_SPEED: an obstacle that is
+#: not a person and whose every point moves slower than this, in [m/s], is not monitored;
+#: ISO_RADIUS_MAX: largest safety radius r with ``radius_model = "iso15066"``, in [m] (declared in
+#: :mod:`cobot_avoidance.layout`, which the compiled step shares).
+from .layout import ISO_RADIUS_MAX, SSM_RANGE, STILL_SPEED  # noqa: E402
 
 
 @dataclass(frozen=True)

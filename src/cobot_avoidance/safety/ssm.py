@@ -38,9 +38,10 @@ from ..errors import InputError
 from ._inputs import array, finite, nonnegative, unit_vector
 from .stopping import LinearStop, StopModel
 
-WALKING_SPEED_M_S = 1.6  # ISO 13855: K = 1600 mm/s, whole-body approach
-REACHING_SPEED_M_S = 2.0  # ISO 13855: K = 2000 mm/s, hand/arm approach within reach
-REACH_DISTANCE_M = 0.5  # ISO 13855: K = 2000 mm/s holds while S <= 500 mm; 500 mm is also the floor with 1600
+# ISO 13855: K = 1600 mm/s whole-body approach (WALKING_SPEED_M_S), 2000 mm/s hand/arm approach
+# (REACHING_SPEED_M_S) while S <= 500 mm (REACH_DISTANCE_M; also the floor with 1600); declared in
+# cobot_avoidance.layout, which the compiled step shares.
+from ..layout import REACH_DISTANCE_M, REACHING_SPEED_M_S, WALKING_SPEED_M_S  # noqa: E402
 
 
 @dataclass(frozen=True)
