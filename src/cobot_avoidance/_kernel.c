@@ -1341,8 +1341,9 @@ static double pair_distance(const Step *st, int s, Py_ssize_t m, double *x)
     const Segments *sg = &st->sg;
     double t, w[3], n[3];
     if (m < o->M) {
-        const double d = o->spheres ? segment_point(sg, s, o->a + 3 * m, x)
-                                    : segment_segment(sg->a[s], sg->dl[s], sg->len2[s], o->a + 3 * m, o->b + 3 * m, x, &t);
+        const double *pa = o->a + 3 * m, *pb = o->b + 3 * m;
+        const double d = o->spheres ? segment_point(sg, s, pa, x)
+                                    : segment_segment(sg->a[s], sg->dl[s], sg->len2[s], pa, pb, x, &t);
         return d - o->r[m] - st->link_r[s];
     }
     const Py_ssize_t k = m - o->M;
@@ -1570,8 +1571,8 @@ static int self_candidates(const Step *st, double below, Candidate *out)
     return n;
 }
 
-/* controller._extra_contacts: the sources' candidates within r_sup as contacts: J_0p the relative
- * Jacobian J_r(P_r) - J_o(P_o) of the two points (J_o zero for the world's carrier 0, the floor), so the
+/* controller._extra_contacts: the sources' candidates within the region (st->region) as contacts: J_0p the
+ * relative Jacobian J_r(P_r) - J_o(P_o) of the two points (J_o zero for the world's carrier 0, the floor), so the
  * row n^T J_0p qd is d(d_o)/dt and the witness velocity is zero; r (Fig. 4a) from P_o's velocity under
  * the previous command (relative to P_r's, -J_0p last_qd, with radius_speed "relative"), a_v (eq. 13),
  * d-hat_o without an escape; held at r_min by the smooth law's damper. Pairs whose normal row n^T J_0p
@@ -1696,7 +1697,7 @@ static int cannot_enter(const Step *st, const Strongest *h, int s, Py_ssize_t m,
     return weakest->order < pair_order(st, s, m);
 }
 
-/* A pair with d_o < r_sup: its contact, kept if engaged (a_v > 0) and strong enough. */
+/* A pair with d_o < the region (r_sup, or ISO_RADIUS_MAX with iso15066): its contact, kept if engaged (a_v > 0). */
 static void candidate(const Step *st, Strongest *h, int s, Py_ssize_t m, double d, double x)
 {
     Contact c;
