@@ -1350,28 +1350,32 @@ static double pair_distance(const Step *st, int s, Py_ssize_t m, double *x)
     return segment_box(sg->a[s], sg->dl[s], o->bc + 3 * k, o->bR + 9 * k, o->bh + 3 * k, x, w, n) - st->link_r[s];
 }
 
-/* controller._monitor's choice for segment s: the watched obstacle (a person, or moving faster than
- * STILL_SPEED) of least margin d - v_bound * horizon, the first on ties; -1 if none is watched. */
-static Py_ssize_t watched_obstacle(const Step *st, int s, double horizon, double *distance, double *x)
+/* controller._monitor's choice for every segment s: the watched obstacle (a person, or moving faster
+ * than STILL_SPEED) of least margin d - v_bound * horizon, the first on ties (numpy's argmin), in
+ * worst[s] (-1 if none is watched), its d_o and P_r's position in distance[s], x[s]. */
+static void watched_obstacles(const Step *st, double horizon, Py_ssize_t *worst, double *distance, double *x)
 {
     const ObstacleSet *o = st->obs;
-    Py_ssize_t worst = -1;
-    double least = INFINITY;
+    const int ns = st->ch->ns;
+    double least[NS_MAX];
+    for (int s = 0; s < ns; s++)
+        worst[s] = -1;
     for (Py_ssize_t m = 0; m < o->M + o->K; m++) {
         const int person = is_person(st, m);
         const double v = speed_bound(o, m);
         if (!person && !(v > STILL_SPEED))
             continue;
-        double xm, d = pair_distance(st, s, m, &xm);
-        const double margin = d - (person && REACHING_SPEED_M_S > v ? REACHING_SPEED_M_S : v) * horizon;
-        if (worst < 0 || margin < least) {
-            worst = m;
-            least = margin;
-            *distance = d;
-            *x = xm;
+        const double reach = (person && REACHING_SPEED_M_S > v ? REACHING_SPEED_M_S : v) * horizon;
+        for (int s = 0; s < ns; s++) {
+            double xm, d = pair_distance(st, s, m, &xm);
+            if (worst[s] < 0 || d - reach < least[s]) {
+                worst[s] = m;
+                least[s] = d - reach;
+                distance[s] = d;
+                x[s] = xm;
+            }
         }
     }
-    return worst;
 }
 
 /* controller._monitor and separation.monitor for the candidate qd [rad/s]: for every segment (the base
@@ -1382,12 +1386,15 @@ static int monitor(const Step *st, const double *qd, double *scale, double *gap)
 {
     const int nj = st->ch->nj;
     const double D = stop_duration(st, qd), horizon = st->reaction + st->prm->ssm_stop_latency + D;
-    double least_gap = INFINITY, gap_at_least = INFINITY;
+    double least_gap = INFINITY, gap_at_least = INFINITY, dist[NS_MAX], xs[NS_MAX];
+    Py_ssize_t worst[NS_MAX];
     int pairs = 0;
     *scale = INFINITY;
+    watched_obstacles(st, horizon, worst, dist, xs);
     for (int s = 0; s < st->ch->ns; s++) {
-        double d, x, point[3], po[3], normal[3], vel[3], J0p[3 * NJ_MAX], row[NJ_MAX], w, B;
-        const Py_ssize_t m = watched_obstacle(st, s, horizon, &d, &x);
+        double point[3], po[3], normal[3], vel[3], J0p[3 * NJ_MAX], row[NJ_MAX], w, B;
+        const Py_ssize_t m = worst[s];
+        const double d = dist[s], x = xs[s];
         if (m < 0 || !(d < SSM_RANGE))
             continue;
         for (int i = 0; i < 3; i++)
