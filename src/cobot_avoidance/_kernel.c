@@ -1211,6 +1211,7 @@ typedef struct {
     const double *decel;                        /* nj: separation.StopData.deceleration, [rad/s^2] */
     double reaction;                            /* T_r of eq. (1): dt + data age + ssm_latency, [s] */
     double region;                              /* controller._region: r_sup, or ISO_RADIUS_MAX with iso15066 [m] */
+    double iso_seg[NS_MAX], iso_horizon;        /* iso_radius_bounds: per segment and per obstacle speed [m], [s] */
     Kinematics k;
     TaskTerm task;
     Segments sg;
@@ -1453,6 +1454,46 @@ static double iso_radius(const Step *st, Contact *c)
     double r = protective_separation(st, v_h, w, B, stop_duration(st, st->last_qd));
     r = r > st->prm->r_inf ? r : st->prm->r_inf;
     return r < ISO_RADIUS_MAX ? r : ISO_RADIUS_MAX;
+}
+
+/* controller._iso_radius_bounds, the terms of the bound of S_p for the previous command: per segment
+ * its faster end's speed times T_r plus B tau + B D / 2 (B from the larger column norm of the two ends'
+ * J_0p), and T_r + tau + D (the factor of the obstacle's speed bound); iso_radius_bound combines them. */
+static void iso_radius_bounds(Step *st)
+{
+    const int nj = st->ch->nj;
+    const double *qd = st->last_qd, tau = st->prm->ssm_stop_latency, D = stop_duration(st, qd);
+    st->iso_horizon = st->reaction + tau + D;
+    for (int s = 0; s < st->ch->ns; s++) {
+        double J[2][3 * NJ_MAX], speed = 0.0, B = 0.0;
+        point_jacobian(&st->k, nj, st->sg.joint[s], st->sg.a[s], J[0]);
+        point_jacobian(&st->k, nj, st->sg.joint[s], st->k.P[(int)st->ch->segments[3 * s + 1]], J[1]);
+        for (int e = 0; e < 2; e++) {
+            double v[3] = {dot_n(J[e], qd, nj), dot_n(J[e] + nj, qd, nj), dot_n(J[e] + 2 * nj, qd, nj)};
+            const double ve = sqrt(dot3(v, v));
+            speed = ve > speed ? ve : speed;
+        }
+        for (int j = 0; j < nj; j++) {
+            double ca = 0.0, cb = 0.0;
+            for (int i = 0; i < 3; i++) {
+                ca += J[0][i * nj + j] * J[0][i * nj + j];
+                cb += J[1][i * nj + j] * J[1][i * nj + j];
+            }
+            B += (ca > cb ? sqrt(ca) : sqrt(cb)) * fabs(qd[j]);
+        }
+        st->iso_seg[s] = speed * st->reaction + B * tau + B * D / 2.0;
+    }
+}
+
+/* The upper bound of pair (s, m)'s r = S_p (controller._iso_radius_bounds): v_h at most the obstacle's
+ * speed bound (at least REACHING_SPEED_M_S for a person), within [r_inf, ISO_RADIUS_MAX], in [m]. */
+static double iso_radius_bound(const Step *st, int s, Py_ssize_t m)
+{
+    const double v = speed_bound(st->obs, m);
+    const double v_h = is_person(st, m) && REACHING_SPEED_M_S > v ? REACHING_SPEED_M_S : v;
+    const double s_p = v_h * st->iso_horizon + st->iso_seg[s] + st->prm->ssm_margin;
+    const double r = s_p < ISO_RADIUS_MAX ? s_p : ISO_RADIUS_MAX;
+    return r > st->prm->r_inf ? r : st->prm->r_inf;
 }
 
 /* controller._contact without the direction: P_r at x on segment s, obstacle m's witness P_o, its
@@ -1708,8 +1749,8 @@ static int cannot_enter(const Step *st, const Strongest *h, int s, Py_ssize_t m,
 static void candidate(const Step *st, Strongest *h, int s, Py_ssize_t m, double d, double x)
 {
     Contact c;
-    if (!(d < st->region) || cannot_enter(st, h, s, m, d))
-        return;
+    if (!(d < st->region) || cannot_enter(st, h, s, m, d) || (st->iso && !(d < iso_radius_bound(st, s, m))))
+        return; /* (controller._pairs: with iso15066 only the pairs that S_p's bound can engage) */
     contact(st, s, m, d, x, &c);
     if (c.activation > 0.0)
         keep_strongest(h, &c);
@@ -2805,6 +2846,8 @@ static void step(Step *st, double *out)
               st->law == LAW_SMOOTH && st->limits, st->delay, &st->task);
     segments_of(st->ch, &st->k, &st->sg);
     separation(st, nonfinite, &scale, &gap); /* ISO/TS 15066 */
+    if (st->iso && st->law == LAW_SMOOTH && st->avoidance)
+        iso_radius_bounds(st);
     const Contact *law_closest = law_contacts(st, &heap, &closest, extras);
     if (st->law == LAW_SMOOTH)
         a_v = smooth_law(st, &heap, qd, &saturated);
