@@ -93,19 +93,27 @@ def ur5():
     return Robot.load("ur5")
 
 
+@pytest.fixture(params=["kernel", "numpy"])
+def backend(request) -> str:
+    """Both backends of the step, each checked against the oracles (the kernel since issue 9's port)."""
+    if request.param == "kernel":
+        request.getfixturevalue("kernel_built")
+    return request.param
+
+
 def _person_hand(centre, velocity=(0.0, 0.0, 0.0), radius=0.0475):
     c = np.asarray(centre, float)[None, :]
     v = np.asarray(velocity, float)[None, :]
     return Obstacles(c, v, np.array([radius]), None, None, None, None, ("human:hand_finger",))
 
 
-def test_a_still_person_near_the_moving_arm_slows_then_stops_it_and_a_still_object_does_not(ur5):
+def test_a_still_person_near_the_moving_arm_slows_then_stops_it_and_a_still_object_does_not(ur5, backend):
     params = Params.preset("safe+ssm", qdd_max=None, qddd_max=None)
     pose = ur5.ee_pose(Q0)
     target = Target(pose.translation, pose.rotation, np.array([0.0, -0.2, 0.0]))
     statuses, scales = [], []
     for gap in (1.0, 0.35, 0.25, 0.12):
-        ctrl = Controller(ur5, params)
+        ctrl = Controller(ur5, params, backend=backend)
         res = ctrl.step(Q0, target, _person_hand(pose.translation + [gap, 0.0, 0.0]))
         statuses.append(res.status)
         scales.append(res.speed_scale)
@@ -113,12 +121,12 @@ def test_a_still_person_near_the_moving_arm_slows_then_stops_it_and_a_still_obje
     assert scales == sorted(scales, reverse=True) and scales[-1] == 0.0 and statuses[-1] == "standstill"
     assert any(st == "slowing" for st in statuses)
     # the same sphere as a still object: not monitored (the avoidance law keeps off it)
-    ctrl = Controller(ur5, params)
+    ctrl = Controller(ur5, params, backend=backend)
     still = Obstacles.from_arrays((pose.translation + [0.12, 0.0, 0.0])[None, :], np.zeros((1, 3)), np.array([0.0475]))
     assert ctrl.step(Q0, target, still).speed_scale == 1.0
 
 
-def test_the_scale_keeps_s_p_for_the_tasks_motion_computed_here(ur5):
+def test_the_scale_keeps_s_p_for_the_tasks_motion_computed_here(ur5, backend):
     """Oracle: q̇_task = J⁺ v from numpy's pseudo-inverse at a regular pose, and the safety package's
     S_p for the pair 'hand sphere – last segment' with the step's own reaction time."""
     params = Params.preset("ssm-stop", qdd_max=None, qddd_max=None, ssm="scale")
@@ -126,7 +134,7 @@ def test_the_scale_keeps_s_p_for_the_tasks_motion_computed_here(ur5):
     v = np.array([0.0, -0.25, 0.0])
     target = Target(pose.translation, pose.rotation, v)
     hand = pose.translation + np.array([0.0, -0.30, 0.0])  # ahead of the motion
-    ctrl = Controller(ur5, params)
+    ctrl = Controller(ur5, params, backend=backend)
     res = ctrl.step(Q0, target, _person_hand(hand))
     assert 0.0 < res.speed_scale < 1.0
     J = pin.computeFrameJacobian(ur5.model, ur5.model.createData(), Q0, ur5.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
