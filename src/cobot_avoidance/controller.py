@@ -565,11 +565,11 @@ class Controller:
 
     def _person_flags(self, obstacles: Obstacles) -> np.ndarray:
         """The kernel's person flags, one per obstacle (1.0 for a kind ``human:*``), empty when no
-        obstacle is labelled or monitoring and r = S_p are off; cached for the same ``kinds`` tuple."""
+        obstacle is labelled or monitoring and r = S_p are off; cached for equal ``kinds`` tuples."""
         kinds = obstacles.kinds
         if kinds is None or not (self._flags[6] or self._flags[7]):
             return _NO_PERSON
-        if self._person_of[0] is not kinds:
+        if self._person_of[0] is not kinds and self._person_of[0] != kinds:
             self._person_of = (kinds, np.array([k.startswith("human:") for k in kinds], dtype=float))
         return self._person_of[1]
 
