@@ -639,3 +639,66 @@ def test_safe_solve_reaches_the_minimiser_with_a_singular_hessian(monkeypatch):
         projected = np.where(((x <= lo) & (grad > 0.0)) | ((x >= hi) & (grad < 0.0)), 0.0, grad)
         assert np.abs(projected).max() < 1e-8, backend
     np.testing.assert_allclose(raw["kernel"], raw["numpy"], atol=1e-9, rtol=0)
+
+
+PANDA = Robot.load("panda")
+
+
+def _beside_panda_link(q: np.ndarray, rng) -> Obstacles:
+    """A sphere (r 0.03-0.06 m, moving up to 0.4 m/s) 0-0.1 m beside a random point of one of the Panda's
+    middle segments at q."""
+    kin = PANDA.kinematics(q)
+    seg = PANDA.segments[int(rng.integers(len(PANDA.segments) // 3, len(PANDA.segments)))]
+    a, b = kin.points[seg.proximal], kin.points[seg.distal]
+    side = rng.normal(size=3)
+    side -= side @ (b - a) * (b - a) / max(float((b - a) @ (b - a)), 1e-12)
+    radius = rng.uniform(0.03, 0.06)
+    centre = a + rng.uniform(0.1, 0.9) * (b - a) + (0.06 + radius + rng.uniform(0.0, 0.1)) * side / np.linalg.norm(side)
+    return Obstacles.of([Sphere(centre, radius, _velocity(rng))])
+
+
+@pytest.mark.parametrize("mode", ["I", "II", "III"])
+def test_kernel_matches_numpy_on_the_panda_where_the_task_rows_are_fewer_than_the_joints(monkeypatch, mode):
+    """The Panda (7 joints, 6 task rows) with the safe preset (floor and self pairs too): with λ = 0 and no
+    row active (mode I's first solve, any iteration where the rows are satisfied) the stacked system has
+    fewer rows than joints, which the kernel solves as a minimum-norm problem through the QR of Mᵀ
+    (_kernel.c min_norm_solve) and numpy by lstsq's SVD. Both commands are the same to 1e-9, and both meet
+    the first-order optimality conditions of the bounded convex problem built from the law's rows (the
+    projected gradient vanishes): an oracle independent of either solver."""
+    rng = np.random.default_rng({"I": 11, "II": 12, "III": 13}[mode])
+    seen = {}
+    solve = laws.weighted_solve
+
+    def spy(*args, **kwargs):
+        seen["args"] = args
+        return solve(*args, **kwargs)
+
+    monkeypatch.setattr(laws, "weighted_solve", spy)
+    params = Params.preset("safe")
+    numpy_ctrl = Controller(PANDA, params, mode, backend="numpy")
+    kernel_ctrl = Controller(PANDA, params, mode, backend="kernel")
+    q0 = np.asarray(PANDA.q0, dtype=float)
+    undamped = 0
+    for _ in range(12):
+        q = q0 + rng.normal(0.0, 0.25, size=7)
+        pose = PANDA.ee_pose(q)
+        target = Target(pose.translation + rng.normal(0.0, 0.02, size=3), pose.rotation, rng.normal(0.0, 0.1, size=3),
+                        np.zeros(3))
+        obstacles = _beside_panda_link(q, rng)
+        seen.clear()
+        raw = {}
+        for backend, ctrl in (("numpy", numpy_ctrl), ("kernel", kernel_ctrl)):
+            ctrl.reset()
+            raw[backend] = ctrl.step(q, target, obstacles).out[OUT_QD_RAW:OUT_QD_RAW + 7].copy()
+        np.testing.assert_allclose(raw["kernel"], raw["numpy"], atol=1e-9, rtol=0)
+        if "args" not in seen:  # CLIK alone, within the limits
+            continue
+        A, b, w, one_sided, J, rhs, damping_, lo, hi = seen["args"]
+        undamped += damping_ == 0.0
+        x = raw["kernel"]
+        r = A @ x - b
+        r = np.where(one_sided, np.minimum(r, 0.0), r)
+        grad = A.T @ (w * r) + J.T @ (J @ x - rhs) + damping_ * x
+        projected = np.where(((x <= lo) & (grad > 0.0)) | ((x >= hi) & (grad < 0.0)), 0.0, grad)
+        assert np.abs(projected).max() < 1e-7 * max(1.0, float(np.abs(grad).max()))
+    assert undamped >= 6  # the λ = 0 case this test is about (measured: 12 of 12)

@@ -1826,8 +1826,9 @@ static void stacked_system(const Rows *R, const int *active, const double *J, in
 }
 
 /* Householder QR of the m x nf matrix C (columns), applied to r too: C's top nf x nf becomes R
- * (upper triangular, written row-major to Rm, zero rows where m < nf), r becomes Q^T r. */
-static void householder_qr(double (*C)[STACK_MAX], int m, int nf, double *r, double *Rm)
+ * (upper triangular, written row-major to Rm, zero rows where m < nf), r becomes Q^T r. Reflection k is
+ * I - 2 v v^T / |v|^2 with v = (v0[k], C[k][k+1..m-1]) below row k (v0[k] = 0: none); `v0` may be NULL. */
+static void householder_qr(double (*C)[STACK_MAX], int m, int nf, double *r, double *Rm, double *v0s)
 {
     memset(Rm, 0, sizeof(double) * (size_t)(nf * nf));
     for (int k = 0; k < nf && k < m; k++) {
@@ -1836,6 +1837,8 @@ static void householder_qr(double (*C)[STACK_MAX], int m, int nf, double *r, dou
             norm2 += C[k][i] * C[k][i];
         double norm = sqrt(norm2), alpha = C[k][k] > 0.0 ? -norm : norm, v0 = C[k][k] - alpha;
         double vn2 = 2.0 * norm * (norm + fabs(C[k][k])); /* |v|^2, without cancellation */
+        if (v0s)
+            v0s[k] = 0.0;
         if (norm > 0.0 && vn2 > 0.0) { /* reflect the later columns and r by I - 2 v v^T / |v|^2 */
             for (int j = k + 1; j <= nf; j++) {
                 double *c = j < nf ? C[j] : r, dot = v0 * c[k];
@@ -1847,6 +1850,8 @@ static void householder_qr(double (*C)[STACK_MAX], int m, int nf, double *r, dou
                     c[i] -= f * C[k][i];
             }
             C[k][k] = alpha;
+            if (v0s)
+                v0s[k] = v0;
         }
         for (int j = k; j < nf; j++)
             Rm[k * nf + j] = C[j][k];
@@ -1885,11 +1890,21 @@ static int well_conditioned(const double *Rm, int nf)
 }
 
 /* The minimum-norm least-squares solution of R x = c (nf x nf) through R's SVD by one-sided Jacobi
- * rotations, singular values below LSTSQ_RCOND of the largest left out (numpy.linalg.lstsq's rcond). */
+ * rotations, singular values below LSTSQ_RCOND of the largest left out (numpy.linalg.lstsq's rcond).
+ * A column whose norm is below JACOBI_NEGLIGIBLE ||R||_F is not rotated with the others: such a pair's
+ * rotation angle is below JACOBI_NEGLIGIBLE ||R||_F / |other column|, so it moves a kept column (norm >=
+ * LSTSQ_RCOND sigma_max) and V by less than 1e-24 relative, and the small column itself is left out
+ * (below LSTSQ_RCOND). Without this a zero singular value's column, rounded to ~1e-156 (a rank-deficient
+ * M: the Panda's 6 task rows for its 7 joints), never met the orthogonality test and every solve ran the
+ * 60 sweeps (~65 us). */
+#define JACOBI_NEGLIGIBLE 1e-30
 static void jacobi_svd_solve(const double *Rm, int nf, const double *c, double *x)
 {
-    double W[NJ_MAX * NJ_MAX], V[NJ_MAX * NJ_MAX], s[NJ_MAX], smax = 0.0;
+    double W[NJ_MAX * NJ_MAX], V[NJ_MAX * NJ_MAX], s[NJ_MAX], smax = 0.0, tiny = 0.0;
     memcpy(W, Rm, sizeof(double) * (size_t)(nf * nf));
+    for (int i = 0; i < nf * nf; i++)
+        tiny += W[i] * W[i];
+    tiny *= JACOBI_NEGLIGIBLE * JACOBI_NEGLIGIBLE;
     for (int i = 0; i < nf * nf; i++)
         V[i] = i % (nf + 1) == 0 ? 1.0 : 0.0;
     for (int sweep = 0, rotated = 1; sweep < 60 && rotated; sweep++) {
@@ -1902,8 +1917,8 @@ static void jacobi_svd_solve(const double *Rm, int nf, const double *c, double *
                     be += W[i * nf + q] * W[i * nf + q];
                     ga += W[i * nf + p] * W[i * nf + q];
                 }
-                if (ga == 0.0 || fabs(ga) <= 1e-15 * sqrt(al * be))
-                    continue;
+                if (ga == 0.0 || fabs(ga) <= 1e-15 * sqrt(al * be) || al <= tiny || be <= tiny)
+                    continue; /* orthogonal, or a column too small to move the others (see above) */
                 rotated = 1;
                 double zeta = (be - al) / (2.0 * ga), t = (zeta >= 0.0 ? 1.0 : -1.0) / (fabs(zeta) + sqrt(1.0 + zeta * zeta));
                 double cs = 1.0 / sqrt(1.0 + t * t), sn = cs * t;
@@ -1935,24 +1950,70 @@ static void jacobi_svd_solve(const double *Rm, int nf, const double *c, double *
 }
 
 /*
+ * The minimum-norm solution of the underdetermined M_f x = y (m < nf rows, the columns `free_` of S),
+ * when M_f has full row rank and is proved well conditioned: M_f^T = Q R (Householder), x = Q R^-T y.
+ * All of M_f's m singular values then exceed LSTSQ_RCOND of the largest, so numpy.linalg.lstsq keeps
+ * them all and its solution (the pseudo-inverse's) is this one. Returns 0 (x untouched) otherwise.
+ */
+static int min_norm_solve(const Stacked *S, const double *y, const int *free_, int nf, double *xf)
+{
+    double C[NJ_MAX][STACK_MAX], Rm[NJ_MAX * NJ_MAX], v0[NJ_MAX], scratch[STACK_MAX] = {0}, z[NJ_MAX];
+    const int m = S->m;
+    for (int i = 0; i < m; i++) /* column i of M_f^T: row i of M_f */
+        for (int a = 0; a < nf; a++)
+            C[i][a] = S->M[free_[a]][i];
+    householder_qr(C, nf, m, scratch, Rm, v0);
+    if (!well_conditioned(Rm, m))
+        return 0;
+    for (int i = 0; i < m; i++) { /* R^T z = y, forward */
+        double acc = y[i];
+        for (int j = 0; j < i; j++)
+            acc -= Rm[j * m + i] * z[j];
+        z[i] = acc / Rm[i * m + i];
+    }
+    for (int a = 0; a < nf; a++)
+        xf[a] = a < m ? z[a] : 0.0;
+    for (int k = m - 1; k >= 0; k--) { /* x = H_0 H_1 ... H_{m-1} [z; 0] */
+        if (v0[k] == 0.0)
+            continue;
+        double dot = v0[k] * xf[k], vn2 = v0[k] * v0[k];
+        for (int a = k + 1; a < nf; a++) {
+            dot += C[k][a] * xf[a];
+            vn2 += C[k][a] * C[k][a];
+        }
+        double f = 2.0 * dot / vn2;
+        xf[k] -= f * v0[k];
+        for (int a = k + 1; a < nf; a++)
+            xf[a] -= f * C[k][a];
+    }
+    return 1;
+}
+
+/*
  * laws.least_squares over the joints not held: x minimising || M_f x_f - y || with x = 0 on the held
- * joints, minimum norm where singular. Householder QR of M_f; where R is proved well conditioned
- * (well_conditioned) x_f = R^-1 Q^T y, else the SVD of R.
+ * joints, minimum norm where singular. Fewer rows than free joints (a 7-joint arm's 6 task rows with
+ * lambda = 0 and no row active): min_norm_solve where it applies. Else Householder QR of M_f; where R
+ * is proved well conditioned (well_conditioned) x_f = R^-1 Q^T y, else the SVD of R.
  */
 static void least_squares(const Stacked *S, const double *y, const int *held, int n, double *x)
 {
     double C[NJ_MAX][STACK_MAX], r[STACK_MAX], Rm[NJ_MAX * NJ_MAX], xf[NJ_MAX];
     int free_[NJ_MAX], nf = 0;
-    memcpy(r, y, sizeof(double) * (size_t)S->m);
     for (int j = 0; j < n; j++)
-        if (!held[j]) {
-            memcpy(C[nf], S->M[j], sizeof(double) * (size_t)S->m);
+        if (!held[j])
             free_[nf++] = j;
-        }
     memset(x, 0, sizeof(double) * (size_t)n);
     if (nf == 0)
         return;
-    householder_qr(C, S->m, nf, r, Rm);
+    if (S->m < nf && min_norm_solve(S, y, free_, nf, xf)) {
+        for (int a = 0; a < nf; a++)
+            x[free_[a]] = xf[a];
+        return;
+    }
+    memcpy(r, y, sizeof(double) * (size_t)S->m);
+    for (int a = 0; a < nf; a++)
+        memcpy(C[a], S->M[free_[a]], sizeof(double) * (size_t)S->m);
+    householder_qr(C, S->m, nf, r, Rm, NULL);
     for (int i = S->m; i < nf; i++)
         r[i] = 0.0;
     if (well_conditioned(Rm, nf))
