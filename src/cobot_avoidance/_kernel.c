@@ -1858,34 +1858,42 @@ static void householder_qr(double (*C)[STACK_MAX], int m, int nf, double *r, dou
     }
 }
 
-/* x = R^-1 c for an upper triangular R (row-major nf x nf) with a non-zero diagonal. */
-static void back_substitute(const double *Rm, int nf, const double *c, double *x)
+/* R^-1 (row-major, upper triangular) of an upper triangular R (row-major nf x nf) into Ri, column by
+ * column from the diagonal up; returns 0 (Ri partly written) if a diagonal entry is zero. */
+static int triangular_inverse(const double *Rm, int nf, double *Ri)
 {
-    for (int i = nf - 1; i >= 0; i--) {
-        double acc = c[i];
-        for (int j = i + 1; j < nf; j++)
-            acc -= Rm[i * nf + j] * x[j];
-        x[i] = acc / Rm[i * nf + i];
-    }
-}
-
-/* Whether ||R||_F ||R^-1||_F < 1/LSTSQ_RCOND, which proves sigma_min > LSTSQ_RCOND sigma_max. */
-static int well_conditioned(const double *Rm, int nf)
-{
-    double norm2 = 0.0, inv2 = 0.0, e[NJ_MAX], col[NJ_MAX];
+    double inv[NJ_MAX];
     for (int i = 0; i < nf; i++) {
         if (!(Rm[i * nf + i] != 0.0))
             return 0;
-        for (int j = i; j < nf; j++)
+        inv[i] = 1.0 / Rm[i * nf + i];
+    }
+    for (int c = 0; c < nf; c++) {
+        Ri[c * nf + c] = inv[c];
+        for (int i = c - 1; i >= 0; i--) {
+            double acc = 0.0;
+            for (int j = i + 1; j <= c; j++)
+                acc += Rm[i * nf + j] * Ri[j * nf + c];
+            Ri[i * nf + c] = -acc * inv[i];
+        }
+        for (int i = c + 1; i < nf; i++)
+            Ri[i * nf + c] = 0.0;
+    }
+    return 1;
+}
+
+/* Whether ||R||_F ||R^-1||_F < 1/LSTSQ_RCOND, which proves sigma_min > LSTSQ_RCOND sigma_max; R^-1 is
+ * written to Ri (for the solve, x = R^-1 c). */
+static int well_conditioned(const double *Rm, int nf, double *Ri)
+{
+    double norm2 = 0.0, inv2 = 0.0;
+    if (!triangular_inverse(Rm, nf, Ri))
+        return 0;
+    for (int i = 0; i < nf; i++)
+        for (int j = i; j < nf; j++) {
             norm2 += Rm[i * nf + j] * Rm[i * nf + j];
-    }
-    for (int c = 0; c < nf; c++) { /* column c of R^-1 */
-        for (int i = 0; i < nf; i++)
-            e[i] = i == c ? 1.0 : 0.0;
-        back_substitute(Rm, nf, e, col);
-        for (int i = 0; i <= c; i++)
-            inv2 += col[i] * col[i];
-    }
+            inv2 += Ri[i * nf + j] * Ri[i * nf + j];
+        }
     return norm2 * inv2 * LSTSQ_RCOND * LSTSQ_RCOND < 1.0;
 }
 
@@ -1957,19 +1965,20 @@ static void jacobi_svd_solve(const double *Rm, int nf, const double *c, double *
  */
 static int min_norm_solve(const Stacked *S, const double *y, const int *free_, int nf, double *xf)
 {
-    double C[NJ_MAX][STACK_MAX], Rm[NJ_MAX * NJ_MAX], v0[NJ_MAX], scratch[STACK_MAX] = {0}, z[NJ_MAX];
+    double C[NJ_MAX][STACK_MAX], Rm[NJ_MAX * NJ_MAX], Ri[NJ_MAX * NJ_MAX], v0[NJ_MAX], scratch[STACK_MAX] = {0};
+    double z[NJ_MAX];
     const int m = S->m;
     for (int i = 0; i < m; i++) /* column i of M_f^T: row i of M_f */
         for (int a = 0; a < nf; a++)
             C[i][a] = S->M[free_[a]][i];
     householder_qr(C, nf, m, scratch, Rm, v0);
-    if (!well_conditioned(Rm, m))
+    if (!well_conditioned(Rm, m, Ri))
         return 0;
-    for (int i = 0; i < m; i++) { /* R^T z = y, forward */
-        double acc = y[i];
-        for (int j = 0; j < i; j++)
-            acc -= Rm[j * m + i] * z[j];
-        z[i] = acc / Rm[i * m + i];
+    for (int i = 0; i < m; i++) { /* z = R^-T y */
+        double acc = 0.0;
+        for (int j = 0; j <= i; j++)
+            acc += Ri[j * m + i] * y[j];
+        z[i] = acc;
     }
     for (int a = 0; a < nf; a++)
         xf[a] = a < m ? z[a] : 0.0;
@@ -1997,7 +2006,7 @@ static int min_norm_solve(const Stacked *S, const double *y, const int *free_, i
  */
 static void least_squares(const Stacked *S, const double *y, const int *held, int n, double *x)
 {
-    double C[NJ_MAX][STACK_MAX], r[STACK_MAX], Rm[NJ_MAX * NJ_MAX], xf[NJ_MAX];
+    double C[NJ_MAX][STACK_MAX], r[STACK_MAX], Rm[NJ_MAX * NJ_MAX], Ri[NJ_MAX * NJ_MAX], xf[NJ_MAX];
     int free_[NJ_MAX], nf = 0;
     for (int j = 0; j < n; j++)
         if (!held[j])
@@ -2016,8 +2025,13 @@ static void least_squares(const Stacked *S, const double *y, const int *held, in
     householder_qr(C, S->m, nf, r, Rm, NULL);
     for (int i = S->m; i < nf; i++)
         r[i] = 0.0;
-    if (well_conditioned(Rm, nf))
-        back_substitute(Rm, nf, r, xf);
+    if (well_conditioned(Rm, nf, Ri))
+        for (int i = 0; i < nf; i++) { /* x_f = R^-1 Q^T y */
+            double acc = 0.0;
+            for (int j = i; j < nf; j++)
+                acc += Ri[i * nf + j] * r[j];
+            xf[i] = acc;
+        }
     else
         jacobi_svd_solve(Rm, nf, r, xf);
     for (int a = 0; a < nf; a++)
