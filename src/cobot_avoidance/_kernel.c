@@ -2209,6 +2209,123 @@ static int weighted_solve(const Rows *R, const double *J, int n, const double *r
  * The laws (laws.PaperLaw, laws.SmoothLaw) and the limits stage
  * -------------------------------------------------------------------------------------------- */
 
+/* laws.PROJECTOR_TOL: singular values below it (relative to max(1, sigma_max)) are zero in the exact
+ * null-space projectors of null_space_first. */
+#define PROJECTOR_TOL 1e-9
+
+/* One-sided Jacobi rotations of the `cols` columns of W (column c at W + c * len) until they are mutually
+ * orthogonal: W becomes M^T Y for M^T the columns given, Y (cols x cols, row-major; NULL: not kept)
+ * orthogonal, so the columns' norms are M's singular values and W_c / |W_c| its right singular vectors.
+ * Columns below JACOBI_NEGLIGIBLE of the whole are left alone (jacobi_svd_solve). */
+static void jacobi_columns(double *W, int len, int cols, double *Y)
+{
+    double tiny = 0.0;
+    for (int i = 0; i < len * cols; i++)
+        tiny += W[i] * W[i];
+    tiny *= JACOBI_NEGLIGIBLE * JACOBI_NEGLIGIBLE;
+    for (int i = 0; Y && i < cols * cols; i++)
+        Y[i] = i % (cols + 1) == 0 ? 1.0 : 0.0;
+    for (int sweep = 0, rotated = 1; sweep < 60 && rotated; sweep++) {
+        rotated = 0;
+        for (int p = 0; p < cols - 1; p++)
+            for (int q = p + 1; q < cols; q++) {
+                double *wp = W + p * len, *wq = W + q * len;
+                double al = dot_n(wp, wp, len), be = dot_n(wq, wq, len), ga = dot_n(wp, wq, len);
+                if (ga == 0.0 || fabs(ga) <= 1e-15 * sqrt(al * be) || al <= tiny || be <= tiny)
+                    continue;
+                rotated = 1;
+                double zeta = (be - al) / (2.0 * ga), t = (zeta >= 0.0 ? 1.0 : -1.0) / (fabs(zeta) + sqrt(1.0 + zeta * zeta));
+                double cs = 1.0 / sqrt(1.0 + t * t), sn = cs * t;
+                for (int i = 0; i < len; i++) {
+                    double xp = wp[i], xq = wq[i];
+                    wp[i] = cs * xp - sn * xq;
+                    wq[i] = sn * xp + cs * xq;
+                }
+                for (int i = 0; Y && i < cols; i++) {
+                    double xp = Y[i * cols + p], xq = Y[i * cols + q];
+                    Y[i * cols + p] = cs * xp - sn * xq;
+                    Y[i * cols + q] = sn * xp + cs * xq;
+                }
+            }
+    }
+}
+
+/* The singular values of the columns jacobi_columns orthogonalised (their norms) into s; returns the
+ * largest. */
+static double column_norms(const double *W, int len, int cols, double *s)
+{
+    double smax = 0.0;
+    for (int c = 0; c < cols; c++) {
+        s[c] = sqrt(dot_n(W + c * len, W + c * len, len));
+        smax = s[c] > smax ? s[c] : smax;
+    }
+    return smax;
+}
+
+/*
+ * laws.null_space_first: the perturbation of a redundant arm (nj > 6), the task's null space first,
+ *   q_n = N (A N)*[xdot0; 0],  q_rep = q_n + A*([xdot0; 0] - A q_n),
+ * N = I - J^+ J from J's SVD (laws.null_projector), (A N)* the damped inverse on A N's range only
+ * (laws._range_pinv: its damping set by the smallest singular value kept), A* eq. (4) (dls_solve). The
+ * SVDs by one-sided Jacobi rotations of J^T's and (A N)^T's columns, which keep the small singular
+ * values that decide the ranks accurate (those of J^T J would be off by ~1e-8 sigma_max).
+ */
+static void null_space_first(int mode, const double *J0p, const double *J, int nj, const double *xdot0, const Prm *p,
+                             double *qrep)
+{
+    double W[6 * NJ_MAX], Y[36], s[6], N[NJ_MAX * NJ_MAX], A[6 * NJ_MAX], target[6] = {0, 0, 0, 0, 0, 0};
+    double pinv_t[NJ_MAX] = {0}, q_null[NJ_MAX], rest[6], corr[NJ_MAX], smin;
+    const int rows = mode == 1 ? 3 : (mode == 2 ? 5 : 6);
+    memcpy(A, J0p, sizeof(double) * 3 * (size_t)nj);
+    if (rows > 3)
+        memcpy(A + 3 * nj, J + 3 * nj, sizeof(double) * (size_t)((rows - 3) * nj));
+    for (int i = 0; i < 3; i++)
+        target[i] = xdot0[i];
+    memcpy(W, J, sizeof(double) * 6 * (size_t)nj); /* J^T's columns: J's rows */
+    jacobi_columns(W, nj, 6, NULL);
+    double smax = column_norms(W, nj, 6, s), tol = PROJECTOR_TOL * (smax > 1.0 ? smax : 1.0);
+    for (int i = 0; i < nj * nj; i++)
+        N[i] = i % (nj + 1) == 0 ? 1.0 : 0.0;
+    for (int c = 0; c < 6; c++) /* N = I - sum v v^T over the kept right singular vectors v = W_c / s_c */
+        if (s[c] > tol)
+            for (int i = 0; i < nj; i++)
+                for (int j = 0; j < nj; j++)
+                    N[i * nj + j] -= (W[c * nj + i] / s[c]) * (W[c * nj + j] / s[c]);
+    for (int r = 0; r < rows; r++) /* (A N)^T's columns: the rows of A N */
+        for (int j = 0; j < nj; j++) {
+            double acc = 0.0;
+            for (int i = 0; i < nj; i++)
+                acc += A[r * nj + i] * N[i * nj + j];
+            W[r * nj + j] = acc;
+        }
+    jacobi_columns(W, nj, rows, Y);
+    smax = column_norms(W, nj, rows, s);
+    tol = PROJECTOR_TOL * (smax > 1.0 ? smax : 1.0);
+    smin = INFINITY;
+    for (int c = 0; c < rows; c++)
+        if (s[c] > tol && s[c] < smin)
+            smin = s[c];
+    if (smin < INFINITY) { /* (A N)* target = sum over kept c of W_c (Y_c . target) / (s_c^2 + lambda^2) */
+        double lam2 = damping_factor(smin, p->eps, p->lmax);
+        for (int c = 0; c < rows; c++) {
+            if (!(s[c] > tol))
+                continue;
+            double yt = 0.0;
+            for (int i = 0; i < rows; i++)
+                yt += Y[i * rows + c] * target[i];
+            for (int j = 0; j < nj; j++)
+                pinv_t[j] += W[c * nj + j] * (yt / (s[c] * s[c] + lam2));
+        }
+    }
+    for (int i = 0; i < nj; i++)
+        q_null[i] = dot_n(N + i * nj, pinv_t, nj);
+    for (int r = 0; r < rows; r++)
+        rest[r] = target[r] - dot_n(A + r * nj, q_null, nj);
+    dls_solve(A, rows, nj, rest, p->eps, p->lmax, corr, &smin);
+    for (int j = 0; j < nj; j++)
+        qrep[j] = q_null[j] + corr[j];
+}
+
 /* laws.PaperLaw: CLIK plus the closest pair's perturbation (+ escape), eqs. (11), (14), (16); c: the
  * closest of the obstacle pair and the environment's contacts (NULL: none). Returns a_v. */
 static double paper_law(const Step *st, const Contact *c, double *qd)
@@ -2219,7 +2336,10 @@ static double paper_law(const Step *st, const Contact *c, double *qd)
         return 0.0;
     double speed = c->activation * st->prm->v_rep, qrep[NJ_MAX];
     double xdot0[3] = {speed * c->direction[0], speed * c->direction[1], speed * c->direction[2]};
-    perturbation(st->mode, c->J0p, st->k.J, nj, xdot0, st->prm, qrep);
+    if (nj > 6) /* a redundant arm: the task's null space first */
+        null_space_first(st->mode, c->J0p, st->k.J, nj, xdot0, st->prm, qrep);
+    else
+        perturbation(st->mode, c->J0p, st->k.J, nj, xdot0, st->prm, qrep);
     if (c->escape_weight > 0.0)
         escape(st->mode, c->J0p, st->k.J, nj, c->direction, c->escape, c->escape_weight * speed, st->prm, qrep);
     for (int j = 0; j < nj; j++)
