@@ -4,8 +4,9 @@ One sphere (radius 0.05 m, at rest) placed 0.06 m beside the middle of the robot
 segment at its default q₀, so the avoidance term is part of the timed work; a hold target at the
 tool pose; the paper preset (``Params()``) and the ``safe`` preset, as users build them
 (``Controller(robot, params, "I")``, backend "auto"; the safe preset with its floor and self-clearance
-pairs, compiled). The row records which backend ran: a robot or preset the compiled kernel refuses (the
-Panda's null-space-first paper step) runs on numpy, and its figure says so.
+pairs, compiled; the Panda's paper step with its null-space-first perturbation, compiled too). The row
+records which backend ran: a robot or preset the compiled kernel refused would run on numpy, and its
+figure would say so.
 """
 
 from __future__ import annotations

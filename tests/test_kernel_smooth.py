@@ -702,3 +702,35 @@ def test_kernel_matches_numpy_on_the_panda_where_the_task_rows_are_fewer_than_th
         projected = np.where(((x <= lo) & (grad > 0.0)) | ((x >= hi) & (grad < 0.0)), 0.0, grad)
         assert np.abs(projected).max() < 1e-7 * max(1.0, float(np.abs(grad).max()))
     assert undamped >= 6  # the λ = 0 case this test is about (measured: 12 of 12)
+
+
+@pytest.mark.parametrize("mode", ["I", "II", "III"])
+def test_the_pandas_null_space_first_paper_step_is_compiled_and_equals_numpy(mode):
+    """The paper law on a redundant arm (laws.null_space_first: N (A N)*[ẋ₀; 0] from the SVD of J and of
+    A N, then A* of the rest) runs in the kernel under backend "auto", and its command equals numpy's
+    (numpy.linalg.svd there, one-sided Jacobi rotations in _kernel.c) to 1e-9 on random states with the
+    obstacle near any of the Panda's links, straight-armed (J near singular: damping and rank decisions)
+    ones included."""
+    rng = np.random.default_rng({"I": 21, "II": 22, "III": 23}[mode])
+    params = Params()
+    assert Controller(PANDA, params, mode).backend == "kernel"
+    numpy_ctrl = Controller(PANDA, params, mode, backend="numpy")
+    kernel_ctrl = Controller(PANDA, params, mode, backend="kernel")
+    q0 = np.asarray(PANDA.q0, dtype=float)
+    straight = q0.copy()
+    straight[[1, 3, 5]] = [0.0, -0.0698, 0.0]  # joint 4 at its upper limit: the arm almost straight
+    active = 0
+    for k in range(40):
+        q = (straight if k % 4 == 0 else q0) + rng.normal(0.0, 0.3 if k % 4 else 0.01, size=7)
+        pose = PANDA.ee_pose(q)
+        target = Target(pose.translation + rng.normal(0.0, 0.02, size=3), pose.rotation, np.zeros(3), np.zeros(3))
+        obstacles = _beside_panda_link(q, rng)
+        out = {}
+        for backend, ctrl in (("numpy", numpy_ctrl), ("kernel", kernel_ctrl)):
+            ctrl.reset()
+            out[backend] = ctrl.step(q, target, obstacles).out.copy()
+        active += out["numpy"][OUT_ACTIVATION] > 0.0
+        np.testing.assert_allclose(out["kernel"][OUT_QD_RAW:OUT_QD_RAW + 7], out["numpy"][OUT_QD_RAW:OUT_QD_RAW + 7],
+                                   atol=1e-9, rtol=0)
+    assert active >= 20  # the perturbation is part of most commands (measured: 31-38 of 40; 28 of the 120
+    # states have σ_min(J) < ε, where eq. (4) damps)

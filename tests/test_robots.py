@@ -305,11 +305,6 @@ def test_kernel_matches_the_numpy_step_on_every_robot(name, on_ci):
             pytest.fail(f"CI is set but the compiled kernel is not built ({exc})")
         pytest.skip("the compiled kernel is not built")
     r = robot(name)
-    if r.nv > 6:  # the paper law's null-space-first step of a redundant arm is in numpy only, for now
-        with pytest.raises(InputError, match="null-space-first"):
-            Controller(r, Params(), "I", backend="kernel")
-        assert Controller(r, Params(), "I", backend="auto").backend == "numpy"
-        return
     rng = np.random.default_rng(7)
     centre = r.kinematics(r.q0).ee_position * 0.5
     for k in range(60):

@@ -932,8 +932,6 @@ def _kernel_for(robot: Robot, params: Params):
         return None, f"law {params.law!r} is only in the numpy backend"
     if params.ssm != "off" or params.radius_model != "ramp":
         return None, "speed and separation monitoring is only in the numpy backend"
-    if robot.nv > 6 and params.law == "paper":
-        return None, "the null-space-first perturbation of a redundant arm (nv > 6) is only in the numpy backend"
     try:
         _chain_array(robot)
     except ValueError as exc:
