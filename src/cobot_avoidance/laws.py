@@ -213,7 +213,8 @@ def null_space_first(A: np.ndarray, xdot0: np.ndarray, J: np.ndarray, eps: float
     so the end-effector moves only for the part of ẋ₀ that the self-motion cannot produce (for the
     Panda, a push of its elbow across the arm's plane is all self-motion; a push of its wrist is not).
     ``A`` is the mode's perturbation Jacobian (:func:`mode_rows`); N holds the end-effector still, so
-    the mode's rows keep their meaning. In [rad/s]."""
+    the mode's rows keep their meaning. In [rad/s]. The compiled step mirrors it (``null_space_first``
+    in _kernel.c, its SVDs by one-sided Jacobi rotations)."""
     target = padded(xdot0, A.shape[0])
     N = null_projector(J, J.shape[1])
     q_null = N @ (_range_pinv(A @ N, eps, lambda_max) @ target)
@@ -460,7 +461,9 @@ def stacked_system(A: np.ndarray, b: np.ndarray, w: np.ndarray, rows: np.ndarray
 def least_squares(M: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Minimum-norm least-squares solution of M x ≈ y (singular values below LSTSQ_RCOND of the largest
     left out, where M is singular). Solving M rather than its normal equations MᵀM x = Mᵀy keeps the
-    accuracy: cond(MᵀM) = cond(M)², about 10⁷ with fully active rows against a damped task."""
+    accuracy: cond(MᵀM) = cond(M)², about 10⁷ with fully active rows against a damped task. The compiled
+    step reaches the same solution by Householder QR: of M, or of Mᵀ where M has fewer rows than columns
+    (a 7-joint arm's task rows alone), each where R is proved well conditioned, else by the SVD of R."""
     if M.shape[1] == 0:
         return np.zeros(0)
     return np.linalg.lstsq(M, y, rcond=LSTSQ_RCOND)[0]
