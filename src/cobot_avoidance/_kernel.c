@@ -2086,8 +2086,9 @@ static void stacked_system(const Rows *R, const int *active, const double *J, in
 }
 
 /* Householder QR of the m x nf matrix C (columns), applied to r too: C's top nf x nf becomes R
- * (upper triangular, written row-major to Rm, zero rows where m < nf), r becomes Q^T r. */
-static void householder_qr(double (*C)[STACK_MAX], int m, int nf, double *r, double *Rm)
+ * (upper triangular, written row-major to Rm, zero rows where m < nf), r becomes Q^T r. Reflection k is
+ * I - 2 v v^T / |v|^2 with v = (v0[k], C[k][k+1..m-1]) below row k (v0[k] = 0: none); `v0` may be NULL. */
+static void householder_qr(double (*C)[STACK_MAX], int m, int nf, double *r, double *Rm, double *v0s)
 {
     memset(Rm, 0, sizeof(double) * (size_t)(nf * nf));
     for (int k = 0; k < nf && k < m; k++) {
@@ -2096,6 +2097,8 @@ static void householder_qr(double (*C)[STACK_MAX], int m, int nf, double *r, dou
             norm2 += C[k][i] * C[k][i];
         double norm = sqrt(norm2), alpha = C[k][k] > 0.0 ? -norm : norm, v0 = C[k][k] - alpha;
         double vn2 = 2.0 * norm * (norm + fabs(C[k][k])); /* |v|^2, without cancellation */
+        if (v0s)
+            v0s[k] = 0.0;
         if (norm > 0.0 && vn2 > 0.0) { /* reflect the later columns and r by I - 2 v v^T / |v|^2 */
             for (int j = k + 1; j <= nf; j++) {
                 double *c = j < nf ? C[j] : r, dot = v0 * c[k];
@@ -2107,49 +2110,69 @@ static void householder_qr(double (*C)[STACK_MAX], int m, int nf, double *r, dou
                     c[i] -= f * C[k][i];
             }
             C[k][k] = alpha;
+            if (v0s)
+                v0s[k] = v0;
         }
         for (int j = k; j < nf; j++)
             Rm[k * nf + j] = C[j][k];
     }
 }
 
-/* x = R^-1 c for an upper triangular R (row-major nf x nf) with a non-zero diagonal. */
-static void back_substitute(const double *Rm, int nf, const double *c, double *x)
+/* R^-1 (row-major, upper triangular) of an upper triangular R (row-major nf x nf) into Ri, column by
+ * column from the diagonal up; returns 0 (Ri partly written) if a diagonal entry is zero. */
+static int triangular_inverse(const double *Rm, int nf, double *Ri)
 {
-    for (int i = nf - 1; i >= 0; i--) {
-        double acc = c[i];
-        for (int j = i + 1; j < nf; j++)
-            acc -= Rm[i * nf + j] * x[j];
-        x[i] = acc / Rm[i * nf + i];
-    }
-}
-
-/* Whether ||R||_F ||R^-1||_F < 1/LSTSQ_RCOND, which proves sigma_min > LSTSQ_RCOND sigma_max. */
-static int well_conditioned(const double *Rm, int nf)
-{
-    double norm2 = 0.0, inv2 = 0.0, e[NJ_MAX], col[NJ_MAX];
+    double inv[NJ_MAX];
     for (int i = 0; i < nf; i++) {
         if (!(Rm[i * nf + i] != 0.0))
             return 0;
-        for (int j = i; j < nf; j++)
+        inv[i] = 1.0 / Rm[i * nf + i];
+    }
+    for (int c = 0; c < nf; c++) {
+        Ri[c * nf + c] = inv[c];
+        for (int i = c - 1; i >= 0; i--) {
+            double acc = 0.0;
+            for (int j = i + 1; j <= c; j++)
+                acc += Rm[i * nf + j] * Ri[j * nf + c];
+            Ri[i * nf + c] = -acc * inv[i];
+        }
+        for (int i = c + 1; i < nf; i++)
+            Ri[i * nf + c] = 0.0;
+    }
+    return 1;
+}
+
+/* Whether ||R||_F ||R^-1||_F < 1/LSTSQ_RCOND, which proves sigma_min > LSTSQ_RCOND sigma_max; R^-1 is
+ * written to Ri (for the solve, x = R^-1 c). */
+static int well_conditioned(const double *Rm, int nf, double *Ri)
+{
+    double norm2 = 0.0, inv2 = 0.0;
+    if (!triangular_inverse(Rm, nf, Ri))
+        return 0;
+    for (int i = 0; i < nf; i++)
+        for (int j = i; j < nf; j++) {
             norm2 += Rm[i * nf + j] * Rm[i * nf + j];
-    }
-    for (int c = 0; c < nf; c++) { /* column c of R^-1 */
-        for (int i = 0; i < nf; i++)
-            e[i] = i == c ? 1.0 : 0.0;
-        back_substitute(Rm, nf, e, col);
-        for (int i = 0; i <= c; i++)
-            inv2 += col[i] * col[i];
-    }
+            inv2 += Ri[i * nf + j] * Ri[i * nf + j];
+        }
     return norm2 * inv2 * LSTSQ_RCOND * LSTSQ_RCOND < 1.0;
 }
 
 /* The minimum-norm least-squares solution of R x = c (nf x nf) through R's SVD by one-sided Jacobi
- * rotations, singular values below LSTSQ_RCOND of the largest left out (numpy.linalg.lstsq's rcond). */
+ * rotations, singular values below LSTSQ_RCOND of the largest left out (numpy.linalg.lstsq's rcond).
+ * A column whose norm is below JACOBI_NEGLIGIBLE ||R||_F is not rotated with the others: such a pair's
+ * rotation angle is below JACOBI_NEGLIGIBLE ||R||_F / |other column|, so it moves a kept column (norm >=
+ * LSTSQ_RCOND sigma_max) and V by less than 1e-24 relative, and the small column itself is left out
+ * (below LSTSQ_RCOND). Without this a zero singular value's column, rounded to ~1e-156 (a rank-deficient
+ * M: the Panda's 6 task rows for its 7 joints), never met the orthogonality test and every solve ran the
+ * 60 sweeps (~65 us). */
+#define JACOBI_NEGLIGIBLE 1e-30
 static void jacobi_svd_solve(const double *Rm, int nf, const double *c, double *x)
 {
-    double W[NJ_MAX * NJ_MAX], V[NJ_MAX * NJ_MAX], s[NJ_MAX], smax = 0.0;
+    double W[NJ_MAX * NJ_MAX], V[NJ_MAX * NJ_MAX], s[NJ_MAX], smax = 0.0, tiny = 0.0;
     memcpy(W, Rm, sizeof(double) * (size_t)(nf * nf));
+    for (int i = 0; i < nf * nf; i++)
+        tiny += W[i] * W[i];
+    tiny *= JACOBI_NEGLIGIBLE * JACOBI_NEGLIGIBLE;
     for (int i = 0; i < nf * nf; i++)
         V[i] = i % (nf + 1) == 0 ? 1.0 : 0.0;
     for (int sweep = 0, rotated = 1; sweep < 60 && rotated; sweep++) {
@@ -2162,8 +2185,8 @@ static void jacobi_svd_solve(const double *Rm, int nf, const double *c, double *
                     be += W[i * nf + q] * W[i * nf + q];
                     ga += W[i * nf + p] * W[i * nf + q];
                 }
-                if (ga == 0.0 || fabs(ga) <= 1e-15 * sqrt(al * be))
-                    continue;
+                if (ga == 0.0 || fabs(ga) <= 1e-15 * sqrt(al * be) || al <= tiny || be <= tiny)
+                    continue; /* orthogonal, or a column too small to move the others (see above) */
                 rotated = 1;
                 double zeta = (be - al) / (2.0 * ga), t = (zeta >= 0.0 ? 1.0 : -1.0) / (fabs(zeta) + sqrt(1.0 + zeta * zeta));
                 double cs = 1.0 / sqrt(1.0 + t * t), sn = cs * t;
@@ -2195,28 +2218,80 @@ static void jacobi_svd_solve(const double *Rm, int nf, const double *c, double *
 }
 
 /*
+ * The minimum-norm solution of the underdetermined M_f x = y (m < nf rows, the columns `free_` of S),
+ * when M_f has full row rank and is proved well conditioned: M_f^T = Q R (Householder), x = Q R^-T y.
+ * All of M_f's m singular values then exceed LSTSQ_RCOND of the largest, so numpy.linalg.lstsq keeps
+ * them all and its solution (the pseudo-inverse's) is this one. Returns 0 (x untouched) otherwise.
+ */
+static int min_norm_solve(const Stacked *S, const double *y, const int *free_, int nf, double *xf)
+{
+    double C[NJ_MAX][STACK_MAX], Rm[NJ_MAX * NJ_MAX], Ri[NJ_MAX * NJ_MAX], v0[NJ_MAX], scratch[STACK_MAX] = {0};
+    double z[NJ_MAX];
+    const int m = S->m;
+    for (int i = 0; i < m; i++) /* column i of M_f^T: row i of M_f */
+        for (int a = 0; a < nf; a++)
+            C[i][a] = S->M[free_[a]][i];
+    householder_qr(C, nf, m, scratch, Rm, v0);
+    if (!well_conditioned(Rm, m, Ri))
+        return 0;
+    for (int i = 0; i < m; i++) { /* z = R^-T y */
+        double acc = 0.0;
+        for (int j = 0; j <= i; j++)
+            acc += Ri[j * m + i] * y[j];
+        z[i] = acc;
+    }
+    for (int a = 0; a < nf; a++)
+        xf[a] = a < m ? z[a] : 0.0;
+    for (int k = m - 1; k >= 0; k--) { /* x = H_0 H_1 ... H_{m-1} [z; 0] */
+        if (v0[k] == 0.0)
+            continue;
+        double dot = v0[k] * xf[k], vn2 = v0[k] * v0[k];
+        for (int a = k + 1; a < nf; a++) {
+            dot += C[k][a] * xf[a];
+            vn2 += C[k][a] * C[k][a];
+        }
+        double f = 2.0 * dot / vn2;
+        xf[k] -= f * v0[k];
+        for (int a = k + 1; a < nf; a++)
+            xf[a] -= f * C[k][a];
+    }
+    return 1;
+}
+
+/*
  * laws.least_squares over the joints not held: x minimising || M_f x_f - y || with x = 0 on the held
- * joints, minimum norm where singular. Householder QR of M_f; where R is proved well conditioned
- * (well_conditioned) x_f = R^-1 Q^T y, else the SVD of R.
+ * joints, minimum norm where singular. Fewer rows than free joints (a 7-joint arm's 6 task rows with
+ * lambda = 0 and no row active): min_norm_solve where it applies. Else Householder QR of M_f; where R
+ * is proved well conditioned (well_conditioned) x_f = R^-1 Q^T y, else the SVD of R.
  */
 static void least_squares(const Stacked *S, const double *y, const int *held, int n, double *x)
 {
-    double C[NJ_MAX][STACK_MAX], r[STACK_MAX], Rm[NJ_MAX * NJ_MAX], xf[NJ_MAX];
+    double C[NJ_MAX][STACK_MAX], r[STACK_MAX], Rm[NJ_MAX * NJ_MAX], Ri[NJ_MAX * NJ_MAX], xf[NJ_MAX];
     int free_[NJ_MAX], nf = 0;
-    memcpy(r, y, sizeof(double) * (size_t)S->m);
     for (int j = 0; j < n; j++)
-        if (!held[j]) {
-            memcpy(C[nf], S->M[j], sizeof(double) * (size_t)S->m);
+        if (!held[j])
             free_[nf++] = j;
-        }
     memset(x, 0, sizeof(double) * (size_t)n);
     if (nf == 0)
         return;
-    householder_qr(C, S->m, nf, r, Rm);
+    if (S->m < nf && min_norm_solve(S, y, free_, nf, xf)) {
+        for (int a = 0; a < nf; a++)
+            x[free_[a]] = xf[a];
+        return;
+    }
+    memcpy(r, y, sizeof(double) * (size_t)S->m);
+    for (int a = 0; a < nf; a++)
+        memcpy(C[a], S->M[free_[a]], sizeof(double) * (size_t)S->m);
+    householder_qr(C, S->m, nf, r, Rm, NULL);
     for (int i = S->m; i < nf; i++)
         r[i] = 0.0;
-    if (well_conditioned(Rm, nf))
-        back_substitute(Rm, nf, r, xf);
+    if (well_conditioned(Rm, nf, Ri))
+        for (int i = 0; i < nf; i++) { /* x_f = R^-1 Q^T y */
+            double acc = 0.0;
+            for (int j = i; j < nf; j++)
+                acc += Ri[i * nf + j] * r[j];
+            xf[i] = acc;
+        }
     else
         jacobi_svd_solve(Rm, nf, r, xf);
     for (int a = 0; a < nf; a++)
@@ -2394,6 +2469,123 @@ static int weighted_solve(const Rows *R, const double *J, int n, const double *r
  * The laws (laws.PaperLaw, laws.SmoothLaw) and the limits stage
  * -------------------------------------------------------------------------------------------- */
 
+/* laws.PROJECTOR_TOL: singular values below it (relative to max(1, sigma_max)) are zero in the exact
+ * null-space projectors of null_space_first. */
+#define PROJECTOR_TOL 1e-9
+
+/* One-sided Jacobi rotations of the `cols` columns of W (column c at W + c * len) until they are mutually
+ * orthogonal: W becomes M^T Y for M^T the columns given, Y (cols x cols, row-major; NULL: not kept)
+ * orthogonal, so the columns' norms are M's singular values and W_c / |W_c| its right singular vectors.
+ * Columns below JACOBI_NEGLIGIBLE of the whole are left alone (jacobi_svd_solve). */
+static void jacobi_columns(double *W, int len, int cols, double *Y)
+{
+    double tiny = 0.0;
+    for (int i = 0; i < len * cols; i++)
+        tiny += W[i] * W[i];
+    tiny *= JACOBI_NEGLIGIBLE * JACOBI_NEGLIGIBLE;
+    for (int i = 0; Y && i < cols * cols; i++)
+        Y[i] = i % (cols + 1) == 0 ? 1.0 : 0.0;
+    for (int sweep = 0, rotated = 1; sweep < 60 && rotated; sweep++) {
+        rotated = 0;
+        for (int p = 0; p < cols - 1; p++)
+            for (int q = p + 1; q < cols; q++) {
+                double *wp = W + p * len, *wq = W + q * len;
+                double al = dot_n(wp, wp, len), be = dot_n(wq, wq, len), ga = dot_n(wp, wq, len);
+                if (ga == 0.0 || fabs(ga) <= 1e-15 * sqrt(al * be) || al <= tiny || be <= tiny)
+                    continue;
+                rotated = 1;
+                double zeta = (be - al) / (2.0 * ga), t = (zeta >= 0.0 ? 1.0 : -1.0) / (fabs(zeta) + sqrt(1.0 + zeta * zeta));
+                double cs = 1.0 / sqrt(1.0 + t * t), sn = cs * t;
+                for (int i = 0; i < len; i++) {
+                    double xp = wp[i], xq = wq[i];
+                    wp[i] = cs * xp - sn * xq;
+                    wq[i] = sn * xp + cs * xq;
+                }
+                for (int i = 0; Y && i < cols; i++) {
+                    double xp = Y[i * cols + p], xq = Y[i * cols + q];
+                    Y[i * cols + p] = cs * xp - sn * xq;
+                    Y[i * cols + q] = sn * xp + cs * xq;
+                }
+            }
+    }
+}
+
+/* The singular values of the columns jacobi_columns orthogonalised (their norms) into s; returns the
+ * largest. */
+static double column_norms(const double *W, int len, int cols, double *s)
+{
+    double smax = 0.0;
+    for (int c = 0; c < cols; c++) {
+        s[c] = sqrt(dot_n(W + c * len, W + c * len, len));
+        smax = s[c] > smax ? s[c] : smax;
+    }
+    return smax;
+}
+
+/*
+ * laws.null_space_first: the perturbation of a redundant arm (nj > 6), the task's null space first,
+ *   q_n = N (A N)*[xdot0; 0],  q_rep = q_n + A*([xdot0; 0] - A q_n),
+ * N = I - J^+ J from J's SVD (laws.null_projector), (A N)* the damped inverse on A N's range only
+ * (laws._range_pinv: its damping set by the smallest singular value kept), A* eq. (4) (dls_solve). The
+ * SVDs by one-sided Jacobi rotations of J^T's and (A N)^T's columns, which keep the small singular
+ * values that decide the ranks accurate (those of J^T J would be off by ~1e-8 sigma_max).
+ */
+static void null_space_first(int mode, const double *J0p, const double *J, int nj, const double *xdot0, const Prm *p,
+                             double *qrep)
+{
+    double W[6 * NJ_MAX], Y[36], s[6], N[NJ_MAX * NJ_MAX], A[6 * NJ_MAX], target[6] = {0, 0, 0, 0, 0, 0};
+    double pinv_t[NJ_MAX] = {0}, q_null[NJ_MAX], rest[6], corr[NJ_MAX], smin;
+    const int rows = mode == 1 ? 3 : (mode == 2 ? 5 : 6);
+    memcpy(A, J0p, sizeof(double) * 3 * (size_t)nj);
+    if (rows > 3)
+        memcpy(A + 3 * nj, J + 3 * nj, sizeof(double) * (size_t)((rows - 3) * nj));
+    for (int i = 0; i < 3; i++)
+        target[i] = xdot0[i];
+    memcpy(W, J, sizeof(double) * 6 * (size_t)nj); /* J^T's columns: J's rows */
+    jacobi_columns(W, nj, 6, NULL);
+    double smax = column_norms(W, nj, 6, s), tol = PROJECTOR_TOL * (smax > 1.0 ? smax : 1.0);
+    for (int i = 0; i < nj * nj; i++)
+        N[i] = i % (nj + 1) == 0 ? 1.0 : 0.0;
+    for (int c = 0; c < 6; c++) /* N = I - sum v v^T over the kept right singular vectors v = W_c / s_c */
+        if (s[c] > tol)
+            for (int i = 0; i < nj; i++)
+                for (int j = 0; j < nj; j++)
+                    N[i * nj + j] -= (W[c * nj + i] / s[c]) * (W[c * nj + j] / s[c]);
+    for (int r = 0; r < rows; r++) /* (A N)^T's columns: the rows of A N */
+        for (int j = 0; j < nj; j++) {
+            double acc = 0.0;
+            for (int i = 0; i < nj; i++)
+                acc += A[r * nj + i] * N[i * nj + j];
+            W[r * nj + j] = acc;
+        }
+    jacobi_columns(W, nj, rows, Y);
+    smax = column_norms(W, nj, rows, s);
+    tol = PROJECTOR_TOL * (smax > 1.0 ? smax : 1.0);
+    smin = INFINITY;
+    for (int c = 0; c < rows; c++)
+        if (s[c] > tol && s[c] < smin)
+            smin = s[c];
+    if (smin < INFINITY) { /* (A N)* target = sum over kept c of W_c (Y_c . target) / (s_c^2 + lambda^2) */
+        double lam2 = damping_factor(smin, p->eps, p->lmax);
+        for (int c = 0; c < rows; c++) {
+            if (!(s[c] > tol))
+                continue;
+            double yt = 0.0;
+            for (int i = 0; i < rows; i++)
+                yt += Y[i * rows + c] * target[i];
+            for (int j = 0; j < nj; j++)
+                pinv_t[j] += W[c * nj + j] * (yt / (s[c] * s[c] + lam2));
+        }
+    }
+    for (int i = 0; i < nj; i++)
+        q_null[i] = dot_n(N + i * nj, pinv_t, nj);
+    for (int r = 0; r < rows; r++)
+        rest[r] = target[r] - dot_n(A + r * nj, q_null, nj);
+    dls_solve(A, rows, nj, rest, p->eps, p->lmax, corr, &smin);
+    for (int j = 0; j < nj; j++)
+        qrep[j] = q_null[j] + corr[j];
+}
+
 /* laws.PaperLaw: CLIK plus the closest pair's perturbation (+ escape), eqs. (11), (14), (16); c: the
  * closest of the obstacle pair and the environment's contacts (NULL: none). Returns a_v. */
 static double paper_law(const Step *st, const Contact *c, double *qd)
@@ -2404,7 +2596,10 @@ static double paper_law(const Step *st, const Contact *c, double *qd)
         return 0.0;
     double speed = c->activation * st->prm->v_rep, qrep[NJ_MAX];
     double xdot0[3] = {speed * c->direction[0], speed * c->direction[1], speed * c->direction[2]};
-    perturbation(st->mode, c->J0p, st->k.J, nj, xdot0, st->prm, qrep);
+    if (nj > 6) /* a redundant arm: the task's null space first */
+        null_space_first(st->mode, c->J0p, st->k.J, nj, xdot0, st->prm, qrep);
+    else
+        perturbation(st->mode, c->J0p, st->k.J, nj, xdot0, st->prm, qrep);
     if (c->escape_weight > 0.0)
         escape(st->mode, c->J0p, st->k.J, nj, c->direction, c->escape, c->escape_weight * speed, st->prm, qrep);
     for (int j = 0; j < nj; j++)

@@ -952,8 +952,6 @@ def _kernel_for(robot: Robot, params: Params):
         return None, f"law {params.law!r} is only in the numpy backend"
     if params.radius_model == "iso15066" and params.radius_speed == "relative":
         return None, "r = S_p (radius_model iso15066) with radius_speed 'relative' is only in the numpy backend"
-    if robot.nv > 6 and params.law == "paper":
-        return None, "the null-space-first perturbation of a redundant arm (nv > 6) is only in the numpy backend"
     try:
         _chain_array(robot)
     except ValueError as exc:
