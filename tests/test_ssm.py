@@ -126,6 +126,26 @@ def test_a_still_person_near_the_moving_arm_slows_then_stops_it_and_a_still_obje
     assert ctrl.step(Q0, target, still).speed_scale == 1.0
 
 
+def test_a_fast_object_beyond_the_range_does_not_hide_a_near_person(ur5, backend):
+    """A review found the monitor choosing each segment's obstacle of least margin before its 2 m range
+    check: an object just beyond 2 m coming at 40 m/s (margin d − v·h ≈ 2.1 − 40 × 0.089 s, far below the
+    person's ≈ 0.03 − 2 × 0.089) was chosen, then dropped as out of range, and the person 0.12 m from the tool
+    (standstill when alone, the test above) went unmonitored. Oracle: the person alone."""
+    params = Params.preset("safe+ssm", qdd_max=None, qddd_max=None)
+    pose = ur5.ee_pose(Q0)
+    target = Target(pose.translation, pose.rotation, np.array([0.0, -0.2, 0.0]))
+    person = pose.translation + [0.12, 0.0, 0.0]
+    alone = Controller(ur5, params, backend=backend).step(Q0, target, _person_hand(person))
+    far = pose.translation + [0.0, 0.0, 2.3]  # beyond 2 m of every segment of the arm at Q0
+    both = Obstacles(np.array([far, person]), np.array([[0.0, 0.0, -40.0], [0.0, 0.0, 0.0]]),
+                     np.array([0.05, 0.0475]), None, None, None, None, ("sphere", "human:hand_finger"))
+    pts = ur5.kinematics(Q0).points
+    assert np.linalg.norm(pts - far, axis=1).min() > 2.05
+    res = Controller(ur5, params, backend=backend).step(Q0, target, both)
+    assert alone.status == "standstill" and alone.speed_scale == 0.0
+    assert res.status == "standstill" and res.speed_scale == 0.0
+
+
 def test_the_scale_keeps_s_p_for_the_tasks_motion_computed_here(ur5, backend):
     """Oracle: q̇_task = J⁺ v from numpy's pseudo-inverse at a regular pose, and the safety package's
     S_p for the pair 'hand sphere – last segment' with the step's own reaction time."""

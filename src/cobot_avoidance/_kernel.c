@@ -1352,7 +1352,7 @@ static double pair_distance(const Step *st, int s, Py_ssize_t m, double *x)
 }
 
 /* controller._monitor's choice for every segment s: the watched obstacle (a person, or moving faster
- * than STILL_SPEED) of least margin d - v_bound * horizon, the first on ties (numpy's argmin), in
+ * than STILL_SPEED) within SSM_RANGE of least margin d - v_bound * horizon, the first on ties (numpy's argmin), in
  * worst[s] (-1 if none is watched), its d_o and P_r's position in distance[s], x[s]. */
 static void watched_obstacles(const Step *st, double horizon, Py_ssize_t *worst, double *distance, double *x)
 {
@@ -1369,6 +1369,8 @@ static void watched_obstacles(const Step *st, double horizon, Py_ssize_t *worst,
         const double reach = (person && REACHING_SPEED_M_S > v ? REACHING_SPEED_M_S : v) * horizon;
         for (int s = 0; s < ns; s++) {
             double xm, d = pair_distance(st, s, m, &xm);
+            if (!(d < SSM_RANGE)) /* beyond the range: never hides a nearer obstacle of this segment */
+                continue;
             if (worst[s] < 0 || d - reach < least[s]) {
                 worst[s] = m;
                 least[s] = d - reach;

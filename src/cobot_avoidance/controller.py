@@ -688,8 +688,8 @@ class Controller:
 
     def _monitor(self, kin: Kinematics, obstacles: Obstacles, qd: np.ndarray) -> separation.Monitor:
         """Speed and separation monitoring of the candidate ``qd`` [rad/s]: for every segment (the base
-        included), the obstacle with the least margin d − v_h (T_r + τ + T_dec), then
-        :func:`separation.monitor` on those pairs."""
+        included), the watched obstacle within SSM_RANGE with the least margin d − v_h (T_r + τ + T_dec),
+        then :func:`separation.monitor` on those pairs."""
         p = self.params
         a, b = kin.points[self._seg_a], kin.points[self._seg_b]
         d, x = obstacles.distances(a, b)
@@ -702,7 +702,10 @@ class Controller:
         reaction, stop = self._reaction_time(), self._stop_data
         horizon = reaction + stop.latency + float(np.max(np.abs(qd) / stop.deceleration, initial=0.0))
         bound = np.where(person, np.maximum(speeds, separation.REACHING_SPEED_M_S), speeds)
-        worst = np.argmin(np.where(watched[None, :], d - bound[None, :] * horizon, np.inf), axis=1)
+        # the least margin among the watched obstacles within range: an obstacle beyond SSM_RANGE never
+        # hides a nearer one on the same segment
+        in_range = watched[None, :] & (d < separation.SSM_RANGE)
+        worst = np.argmin(np.where(in_range, d - bound[None, :] * horizon, np.inf), axis=1)
         pairs, dist, approach, rows, people = [], [], [], [], []
         for s_, m in enumerate(worst):
             if not watched[m] or d[s_, m] >= separation.SSM_RANGE:
