@@ -162,6 +162,35 @@ def test_cli_approach_prints_the_study_and_writes_json(tmp_path, capsys):
     assert all(r["collided"] for r in rows if r["mode"] == "-")
 
 
+def test_cli_approach_runs_with_a_robot_that_lags(ur5, tmp_path, capsys):
+    """`approach --robot-response` (issue 10: the study can run with the lagging robot). Oracle: the same
+    draw simulated directly with `simulate(..., robot_model=RobotResponse())` and judged by compute_metrics;
+    and the lag shows (the run's figures differ from the exact integration's)."""
+    import json
+    from dataclasses import replace
+
+    from cobot_avoidance.cli import main
+    from cobot_avoidance.metrics import compute_metrics
+    from cobot_avoidance.response import RobotResponse
+    from cobot_avoidance.simulate import simulate
+
+    out = tmp_path / "lag.json"
+    args = ["approach", "--seeds", "4:5", "--modes", "I", "--law", "safe", "--no-baseline", "--speed", "0.3:0.5",
+            "--task", "hold", "--aim", "beyond-shoulder", "--redraw-base", "--lead-time", "0", "--json", str(out)]
+    assert main([*args, "--robot-response"]) == 0
+    assert "a robot that lags" in capsys.readouterr().out
+    lag = json.loads(out.read_text())["runs"][0]
+    assert main(args) == 0
+    exact = json.loads(out.read_text())["runs"][0]
+    ap = approach_scenario(4, (0.3, 0.5), ur5, **LEGACY)
+    sc = replace(ap.scenario, params=replace(Params.preset("safe"), dt=ap.scenario.dt))
+    m = compute_metrics(simulate(sc, "I", True, params=sc.params, robot=ur5, robot_model=RobotResponse(),
+                                 mesh_exact_below=MESH_EXACT_BELOW))
+    assert lag["min_mesh_distance_m"] == pytest.approx(m.min_mesh_distance_m, abs=1e-12)
+    assert lag["collided"] == m.collided
+    assert lag["min_clearance_m"] != exact["min_clearance_m"]
+
+
 @pytest.mark.parametrize("args, field", [(["--seeds", "5:2"], "--seeds"), (["--speed", "0.5"], "--speed"),
                                          (["--modes", "IV"], "mode"), (["--preset", "unsafe"], "preset")])
 def test_cli_approach_rejects_bad_arguments(args, field, capfd):

@@ -846,8 +846,10 @@ def worst_contact(contacts: Sequence[dict] | None) -> dict | None:
 
 
 def run_approach(approach: Approach, mode: str = "I", avoidance: bool = True, robot: Robot | None = None,
-                 params: Params | None = None) -> ApproachResult:
-    """Simulate one approach and measure it against the collision meshes.
+                 params: Params | None = None, robot_model="scenario") -> ApproachResult:
+    """Simulate one approach and measure it against the collision meshes; ``robot_model`` a
+    :class:`~cobot_avoidance.response.RobotResponse` for a robot that lags (``None``: the command is
+    integrated exactly; ``"scenario"``, the default: the scenario's ``[robot_response]``, if any).
 
     The contact fields come from :func:`~cobot_avoidance.metrics.compute_metrics` when it reports them
     (``contacts``, ``pfl_violation``, ``task_progress``; ``None`` otherwise); the robot speed,
@@ -856,7 +858,8 @@ def run_approach(approach: Approach, mode: str = "I", avoidance: bool = True, ro
     robot = robot if robot is not None else Robot.load(approach.scenario.robot)
     sc = approach.scenario
     params = replace(params, dt=sc.dt) if params is not None else sc.params
-    traj = simulate(sc, mode, avoidance, params=params, robot=robot, mesh_exact_below=MESH_EXACT_BELOW)
+    traj = simulate(sc, mode, avoidance, params=params, robot=robot, mesh_exact_below=MESH_EXACT_BELOW,
+                    robot_model=robot_model)
     m = compute_metrics(traj)
     k = int(np.argmin(traj.mesh_distance))
     g = int(traj.mesh_geometry[k])
@@ -884,13 +887,14 @@ def run_approach(approach: Approach, mode: str = "I", avoidance: bool = True, ro
         task_length_m=None if path is None else path.length, task_peak_speed_mps=approach.task_peak_speed_mps)
 
 
-def run_law(approach: Approach, law: str, mode: str, robot: Robot | None = None) -> ApproachResult:
+def run_law(approach: Approach, law: str, mode: str, robot: Robot | None = None,
+            robot_model="scenario") -> ApproachResult:
     """One approach under one law (``"none"``: avoidance off, reported with mode ``"-"``): the law's
     parameters go in the scenario, so every law runs the same draw."""
     params, avoidance = law_setup(law)
     sc = approach.scenario
     approach = replace(approach, scenario=replace(sc, params=replace(params, dt=sc.dt)))
-    res = run_approach(approach, "I" if law == NO_LAW else mode, avoidance, robot)
+    res = run_approach(approach, "I" if law == NO_LAW else mode, avoidance, robot, robot_model=robot_model)
     return replace(res, law=law, mode=NO_MODE if law == NO_LAW else res.mode)
 
 
@@ -904,9 +908,10 @@ def run_study(seeds: Iterable[int], laws: Sequence[str] = (NO_LAW, "paper"), mod
               obstacles: Sequence[str] = ("sphere",), tasks: Sequence[str] = ("hold",),
               bands: Sequence[tuple[float, float]] = ((0.1, 0.5),), robot: Robot | None = None, *,
               aim: str = "any", redraw_base: bool = False, lead_time: float = LEAD_TIME, dt: float = 1e-3,
-              on_run: Callable[[ApproachResult], None] | None = None) -> list[ApproachResult]:
+              on_run: Callable[[ApproachResult], None] | None = None, robot_model="scenario") -> list[ApproachResult]:
     """Every seed × obstacle kind × task × band, drawn once and run under every (law, mode)
-    (:func:`law_modes`); bands as in :func:`draw_range`. ``on_run`` is called after each run."""
+    (:func:`law_modes`); bands as in :func:`draw_range`. ``on_run`` is called after each run;
+    ``robot_model`` as in :func:`run_approach`."""
     robot = robot if robot is not None else Robot.load("ur5")
     for law in laws:
         law_setup(law)
@@ -920,7 +925,7 @@ def run_study(seeds: Iterable[int], laws: Sequence[str] = (NO_LAW, "paper"), mod
                                            aim=aim, redraw_base=redraw_base, lead_time=lead_time)
                     ap = replace(ap, band=tuple(band))
                     for law, mode in pairs:
-                        res = run_law(ap, law, mode, robot)
+                        res = run_law(ap, law, mode, robot, robot_model)
                         out.append(res)
                         if on_run is not None:
                             on_run(res)

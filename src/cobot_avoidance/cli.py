@@ -172,6 +172,9 @@ def _add_approach_parser(sub, fmt, presets: str) -> None:
                        help="an obstacle of speed v starts at least v*S beyond the arm (default 0.5 s; 0: at "
                             "r_sup + 2 cm, as the first version of the study did)")
     study.add_argument("--no-baseline", action="store_true", help="skip the runs without avoidance (law none)")
+    study.add_argument("--robot-response", action="store_true",
+                       help="simulate a robot that lags: 2 ms latency, 25 Hz velocity bandwidth, its acceleration "
+                            "limits (as run --robot-response)")
     study.add_argument("--json", type=Path, metavar="PATH", help='write every run as JSON: {"runs": [...]}')
 
 
@@ -383,17 +386,23 @@ def _cmd_approach(args) -> int:
     lead = check_number(lead, "--lead-time", minimum=0.0, maximum=10.0, allowed="0 to 10 s")
     check_output(args.json, "--json")
     robot = Robot.load("ur5")
+    robot_model = "scenario"
+    if args.robot_response:
+        from .response import RobotResponse
+
+        robot_model = RobotResponse()
     per_seed = len(obstacles) * len(tasks) * len(bands) * len(law_modes(laws, modes))
     results = []
     with _progress(last - first, "approaches", "seed") as bar:
         for seed in range(first, last):
             results.extend(run_study([seed], laws, modes, obstacles, tasks, bands, robot, aim=aim,
-                                     redraw_base=args.redraw_base, lead_time=lead))
+                                     redraw_base=args.redraw_base, lead_time=lead, robot_model=robot_model))
             bar.update()
     band_text = ", ".join(f"{lo:g}-{hi:g}" for lo, hi in bands)
     print(f"approaches: seeds {first}:{last}, obstacles {','.join(obstacles)}, tasks {','.join(tasks)}, speed bands "
           f"{band_text} m/s, laws {','.join(laws)}, modes {','.join(modes)}, aim {aim}, base-crossing approaches "
-          f"{'redrawn' if args.redraw_base else 'kept'}, lead time {lead:g} s: {len(results)} runs "
+          f"{'redrawn' if args.redraw_base else 'kept'}, lead time {lead:g} s"
+          f"{', a robot that lags (response.RobotResponse)' if args.robot_response else ''}: {len(results)} runs "
           f"({per_seed} per seed)")
     print(study_report(results))
     if args.json:
