@@ -6,6 +6,8 @@ without clashing with ``tests/conftest.py`` when both folders run in one session
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from cobot_avoidance import Obstacles, Params, Robot, segment_sphere_distances
@@ -70,3 +72,15 @@ def make_scene(robot: Robot, q: np.ndarray, n: int, params: Params, seed: int = 
         V = np.concatenate([V, np.concatenate(rest_v)[:n_rest]])
     order = rng.permutation(n)  # the active ones are not all at the front
     return Obstacles.from_arrays(P[order], V[order], OBSTACLE_RADIUS)
+
+
+def per_call(fn, rounds: int) -> list[float]:
+    """Wall time of each of ``rounds`` calls of ``fn``, in [s] (perf_counter): the reference step timed
+    beside a case, before and after it, in the same test."""
+    clock = time.perf_counter
+    samples = []
+    for _ in range(rounds):
+        t0 = clock()
+        fn()
+        samples.append(clock() - t0)
+    return samples

@@ -17,13 +17,11 @@ load), so that the ratio of issue 13 (safe ≤ 2× paper at N = 1) is measured i
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
 import summarize
-from bench_scene import MODES, SEED, make_scene
+from bench_scene import MODES, SEED, make_scene, per_call
 from cobot_avoidance import Controller, Obstacles, Params
 from cobot_avoidance.obstacles import Box, Capsule, Sphere
 
@@ -58,16 +56,6 @@ def shaped_scenes(robot, q0, params) -> dict[tuple[str, int], Obstacles]:
             for shape in SHAPES for n in SAFE_N}
 
 
-def _per_call(fn, rounds: int) -> list[float]:
-    clock = time.perf_counter
-    samples = []
-    for _ in range(rounds):
-        t0 = clock()
-        fn()
-        samples.append(clock() - t0)
-    return samples
-
-
 @pytest.mark.parametrize("n", SAFE_N)
 @pytest.mark.parametrize("shape", SHAPES)
 @pytest.mark.parametrize("mode", MODES)
@@ -84,12 +72,12 @@ def test_safe_step(bench, robot, q0, target, shaped_scenes, mode, shape, n):
     rounds = max(bench.rounds_for(run_safe), 20)
     for _ in range(warmup):
         run_paper()
-    before = _per_call(run_paper, rounds)
+    before = per_call(run_paper, rounds)
     bench.benchmark.group = f"safe step N={n}"
     row = bench.measure(run_safe, kind="safe-step", case=f"safe step mode {mode} {shape} N={n}", mode=mode,
                         shape=shape, n_obstacles=n, backend=safe.backend, activation=float(first.activation),
                         saturated=bool(first.saturated), scene_checksum=float(obstacles.positions.sum()))
-    after = _per_call(run_paper, rounds)
+    after = per_call(run_paper, rounds)
     if "median_us" in row:
         paper_us = float(np.median(before + after)) * 1e6
         drift = abs(np.median(before) - np.median(after)) / np.median(before + after)

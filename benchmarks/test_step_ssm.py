@@ -13,12 +13,10 @@ issue 9's port the presets ran only there).
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
-from bench_scene import MODES, SEED, make_scene
+from bench_scene import MODES, SEED, make_scene, per_call
 from cobot_avoidance import Controller, Obstacles, Params
 
 PRESETS = ("safe+ssm", "ssm-stop")
@@ -34,16 +32,6 @@ def people(spheres: Obstacles) -> Obstacles:
 @pytest.fixture(scope="session")
 def people_scenes(robot, q0, params) -> dict[int, Obstacles]:
     return {n: people(make_scene(robot, q0, n, params, SEED + 11 * n)) for n in SSM_N}
-
-
-def _per_call(fn, rounds: int) -> list[float]:
-    clock = time.perf_counter
-    samples = []
-    for _ in range(rounds):
-        t0 = clock()
-        fn()
-        samples.append(clock() - t0)
-    return samples
 
 
 def _off(preset: str) -> Params:
@@ -65,12 +53,12 @@ def test_ssm_step(bench, robot, q0, target, people_scenes, mode, preset, n):
     for _ in range(bench.config.getoption("--bench-warmup")):
         run_off()
     rounds = max(bench.rounds_for(run), 20)
-    before = _per_call(run_off, rounds)
+    before = per_call(run_off, rounds)
     bench.benchmark.group = f"ssm step N={n}"
     row = bench.measure(run, kind="ssm-step", case=f"{preset} step mode {mode} N={n}", mode=mode, preset=preset,
                         n_obstacles=n, backend=ctrl.backend, speed_scale=first.speed_scale,
                         separation_gap=first.separation_gap, scene_checksum=float(obstacles.positions.sum()))
-    after = _per_call(run_off, rounds)
+    after = per_call(run_off, rounds)
     if "median_us" in row:
         off_us = float(np.median(before + after)) * 1e6
         drift = abs(np.median(before) - np.median(after)) / np.median(before + after)

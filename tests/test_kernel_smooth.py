@@ -605,6 +605,29 @@ PANDA_STATE = dict(
     hand_radius=0.04263419567577981,
 )
 
+def _spy_on_solve(monkeypatch) -> dict:
+    """Record the arguments of the numpy backend's last laws.weighted_solve call in ``seen["args"]``."""
+    seen: dict = {}
+    solve = laws.weighted_solve
+
+    def spy(*args, **kwargs):
+        seen["args"] = args
+        return solve(*args, **kwargs)
+
+    monkeypatch.setattr(laws, "weighted_solve", spy)
+    return seen
+
+
+def _projected_gradient(args, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(projected ½∇f, ½∇f) at x of the bounded convex problem laws.weighted_solve was given (``args``),
+    written out here from its rows: zero where x is optimal (the first-order conditions)."""
+    A, b, w, one_sided, J, rhs, damping, lo, hi = args
+    r = A @ x - b
+    r = np.where(one_sided, np.minimum(r, 0.0), r)
+    grad = A.T @ (w * r) + J.T @ (J @ x - rhs) + damping * x
+    return np.where(((x <= lo) & (grad > 0.0)) | ((x >= hi) & (grad < 0.0)), 0.0, grad), grad
+
+
 
 def test_safe_solve_reaches_the_minimiser_with_a_singular_hessian(monkeypatch):
     """The Panda (7 joints, λ = 0 here: JᵀJ singular) with three joints driven onto the speed bound: the
@@ -617,26 +640,16 @@ def test_safe_solve_reaches_the_minimiser_with_a_singular_hessian(monkeypatch):
     params = Params.preset("safe", floor_height=None, self_clearance=False, qdd_max=29.178292093376147)
     target = Target(np.array(s["position"]), np.array(s["rotation"]), np.array(s["linear"]), np.array(s["angular"]))
     hand = Obstacles.of([Sphere(s["hand"], s["hand_radius"], s["hand_velocity"], kind="human:hand")])
-    seen = {}
-    solve = laws.weighted_solve
-
-    def spy(*args, **kwargs):
-        seen["args"] = args
-        return solve(*args, **kwargs)
-
-    monkeypatch.setattr(laws, "weighted_solve", spy)
+    seen = _spy_on_solve(monkeypatch)
     raw = {}
     for backend in ("numpy", "kernel"):
         ctrl = Controller(robot, params, "I", backend=backend)
         ctrl.last_qd = np.array(s["last_qd"])
         raw[backend] = ctrl.step(np.array(s["q"]), target, hand).out[OUT_QD_RAW:OUT_QD_RAW + 7].copy()
-    A, b, w, one_sided, J, rhs, damping_, lo, hi = seen["args"]
+    _, _, _, _, J, _, damping_, _, _ = seen["args"]
     assert damping_ == 0.0 and np.linalg.matrix_rank(J.T @ J) < 7  # the singular case
     for backend, x in raw.items():
-        r = A @ x - b
-        r = np.where(one_sided, np.minimum(r, 0.0), r)
-        grad = A.T @ (w * r) + J.T @ (J @ x - rhs) + damping_ * x
-        projected = np.where(((x <= lo) & (grad > 0.0)) | ((x >= hi) & (grad < 0.0)), 0.0, grad)
+        projected, _ = _projected_gradient(seen["args"], x)
         assert np.abs(projected).max() < 1e-8, backend
     np.testing.assert_allclose(raw["kernel"], raw["numpy"], atol=1e-9, rtol=0)
 
@@ -666,14 +679,7 @@ def test_kernel_matches_numpy_on_the_panda_where_the_task_rows_are_fewer_than_th
     the first-order optimality conditions of the bounded convex problem built from the law's rows (the
     projected gradient vanishes): an oracle independent of either solver."""
     rng = np.random.default_rng({"I": 11, "II": 12, "III": 13}[mode])
-    seen = {}
-    solve = laws.weighted_solve
-
-    def spy(*args, **kwargs):
-        seen["args"] = args
-        return solve(*args, **kwargs)
-
-    monkeypatch.setattr(laws, "weighted_solve", spy)
+    seen = _spy_on_solve(monkeypatch)
     params = Params.preset("safe")
     numpy_ctrl = Controller(PANDA, params, mode, backend="numpy")
     kernel_ctrl = Controller(PANDA, params, mode, backend="kernel")
@@ -693,13 +699,9 @@ def test_kernel_matches_numpy_on_the_panda_where_the_task_rows_are_fewer_than_th
         np.testing.assert_allclose(raw["kernel"], raw["numpy"], atol=1e-9, rtol=0)
         if "args" not in seen:  # CLIK alone, within the limits
             continue
-        A, b, w, one_sided, J, rhs, damping_, lo, hi = seen["args"]
+        damping_ = seen["args"][6]
         undamped += damping_ == 0.0
-        x = raw["kernel"]
-        r = A @ x - b
-        r = np.where(one_sided, np.minimum(r, 0.0), r)
-        grad = A.T @ (w * r) + J.T @ (J @ x - rhs) + damping_ * x
-        projected = np.where(((x <= lo) & (grad > 0.0)) | ((x >= hi) & (grad < 0.0)), 0.0, grad)
+        projected, grad = _projected_gradient(seen["args"], raw["kernel"])
         assert np.abs(projected).max() < 1e-7 * max(1.0, float(np.abs(grad).max()))
     assert undamped >= 6  # the λ = 0 case this test is about (measured: 12 of 12)
 

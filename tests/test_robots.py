@@ -5,7 +5,6 @@ Coal distances, and the numpy step for the compiled one."""
 from __future__ import annotations
 
 import functools
-import importlib
 import tomllib
 import warnings
 import xml.etree.ElementTree as ET
@@ -294,16 +293,10 @@ FIELDS = [i for i in range(OUT_SIZE) if i not in (OUT_SEGMENT, OUT_X, OUT_SIGMA_
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_kernel_matches_the_numpy_step_on_every_robot(name, on_ci):
+def test_kernel_matches_the_numpy_step_on_every_robot(name, kernel_built):
     """The compiled chain (controller._chain_array) of 6 or 7 joints and up to 20 segments (the Panda: 18) gives the
     numpy/Pinocchio step's result on random states (the segment index may differ at a shared point:
     P_r, the command and everything else are compared)."""
-    try:
-        importlib.import_module("cobot_avoidance._kernel")
-    except ImportError as exc:
-        if on_ci:
-            pytest.fail(f"CI is set but the compiled kernel is not built ({exc})")
-        pytest.skip("the compiled kernel is not built")
     r = robot(name)
     rng = np.random.default_rng(7)
     centre = r.kinematics(r.q0).ee_position * 0.5
