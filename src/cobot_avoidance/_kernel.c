@@ -12,7 +12,8 @@
  *   smooth_law: laws.SmoothLaw, the safe preset's: pairs (every engaged pair, at most SMOOTH_MAX_PAIRS,
  *               laws.strongest) -> smooth_rows (row_target, escape_target, hold_distance, the mode's
  *               rows) -> weighted_solve (active set; stacked_system, least_squares by Householder QR).
- * kernel_step() only parses the arguments (parse_step) and calls step().
+ * kernel_plan() checks and copies a controller's constants once (Plan); kernel_step() only parses one cycle's
+ * arrays (parse_step), calls step() and returns the result vector.
  *
  * The kinematic chain is not hard-coded: Controller extracts it from the Pinocchio model
  * (controller._chain_array). Layout of `chain` (float64):
@@ -1228,6 +1229,8 @@ typedef struct {
     long long order; /* position in controller._pairs' list: segment-major obstacle pairs, then the extra ones */
     int jacobian;    /* J0p computed */
     int directed;    /* direction, escape and escape_weight computed (contact_direction) */
+    int environment; /* a floor or self contact (extra_contacts): no escape, its side from `side` */
+    double side[3];  /* an environment contact's P_o velocity under the previous command, for the side of d-hat_o */
 } Contact;
 
 /* The position of obstacle pair (s, m) in controller._pairs' segment-major list (the environment's
@@ -1516,6 +1519,7 @@ static void contact(const Step *st, int s, Py_ssize_t m, double distance, double
     witness(st->obs, m, c->point, c->witness, c->normal, c->velocity);
     c->jacobian = 0;
     c->directed = 0;
+    c->environment = 0;
     if (st->relative) {
         contact_jacobian(st, c);
         for (int i = 0; i < 3; i++)
@@ -1525,15 +1529,21 @@ static void contact(const Step *st, int s, Py_ssize_t m, double distance, double
     c->activation = st->avoidance ? activation(distance, c->radius, st->prm->r_min) : 0.0;
 }
 
-/* The contact's J_0p, d-hat_o, escape direction and escape weight (geometry.repulsion_direction). */
+/* The contact's J_0p, d-hat_o, escape direction and escape weight (geometry.repulsion_direction), once, when a
+ * law reads them. An environment contact's side is from P_o's velocity (its own velocity is zero) and it has
+ * no escape row (controller._extra_contacts). */
 static void contact_direction(const Step *st, Contact *c)
 {
-    if (c->directed) /* once: an environment contact's is set from P_o's velocity, its own is zero */
+    if (c->directed)
         return;
     c->directed = 1;
     contact_jacobian(st, c);
-    repulsion_direction(c->normal, st->sg.dl[c->segment], c->velocity, c->J0p, st->ch->nj, c->direction, c->escape,
-                        &c->escape_weight);
+    repulsion_direction(c->normal, st->sg.dl[c->segment], c->environment ? c->side : c->velocity, c->J0p, st->ch->nj,
+                        c->direction, c->escape, &c->escape_weight);
+    if (c->environment) {
+        memset(c->escape, 0, sizeof(c->escape));
+        c->escape_weight = 0.0;
+    }
 }
 
 /* ----------------------------------------------------------------------------------------------
@@ -1541,6 +1551,9 @@ static void contact_direction(const Step *st, Contact *c)
  * -------------------------------------------------------------------------------------------- */
 
 #define EXTRA_MAX (NS_MAX + SELF_PAIRS_MAX)
+/* How much further than the region a self pair's bounding spheres must be for it to be skipped unmeasured, in
+ * [m] (self_candidates): the bound is exact, the slack only covers its rounding. */
+#define SELF_CULL_SLACK 1e-9
 
 /* One pair of a source (environment.Candidate). */
 typedef struct {
@@ -1587,7 +1600,11 @@ static int floor_candidates(const Step *st, double below, Candidate *out)
 
 /* environment.SelfPairs.candidates: for every listed (distal s, proximal o) pair, the segments' closest
  * points (segment_segment), d_o = |P_r - P| - r_fitted(o) - r_link(s), the normal from P towards P_r
- * (zero when they meet), P_o on o's fitted capsule; those with d_o < below. Returns their number. */
+ * (zero when they meet), P_o on o's fitted capsule; those with d_o < below. Returns their number.
+ * A pair whose segments' bounding spheres (far_apart) are at least below + r_fitted(o) + r_link(s) +
+ * SELF_CULL_SLACK apart is skipped unmeasured: its axes are at least that far apart, so its d_o is at
+ * least below + SELF_CULL_SLACK, and the exact test (d_o < below) would leave it out too (the slack is far
+ * above the rounding of d_o, ~1e-16 m). */
 static int self_candidates(const Step *st, double below, Candidate *out)
 {
     const Segments *sg = &st->sg;
@@ -1597,6 +1614,8 @@ static int self_candidates(const Step *st, double below, Candidate *out)
         const int s = (int)st->ch->pairs[2 * k], o = (int)st->ch->pairs[2 * k + 1];
         double x, y, p2[3], g[3];
         Candidate *c = out + n;
+        if (far_apart(sg, s, sg->centre[o], sg->half[o], below + fitted_of[2 * o] + st->link_r[s] + SELF_CULL_SLACK))
+            continue;
         segment_segment(sg->a[s], sg->dl[s], sg->len2[s], sg->a[o], st->k.P[(int)st->ch->segments[3 * o + 1]], &x, &y);
         for (int i = 0; i < 3; i++) {
             c->point[i] = sg->a[s][i] + x * sg->dl[s][i];
@@ -1621,6 +1640,30 @@ static int self_candidates(const Step *st, double below, Candidate *out)
     return n;
 }
 
+/* J_r(P_r) - J_o(P_o) in Jrel and J_o(P_o) in Jo (3 x nj each): point_jacobian of P_r carried by joint jr and of
+ * P_o carried by joint jo (0, the world: zero), and their difference, in one pass (the same arithmetic). */
+static void relative_jacobian(const Kinematics *k, int nj, int jr, const double *pr, int jo, const double *po,
+                              double *Jrel, double *Jo)
+{
+    for (int j = 1; j <= nj; j++) {
+        double r[3], cr[3] = {0.0, 0.0, 0.0}, co[3] = {0.0, 0.0, 0.0};
+        if (j <= jr) {
+            for (int i = 0; i < 3; i++)
+                r[i] = pr[i] - k->p[j][i];
+            cross3(k->w[j], r, cr);
+        }
+        if (j <= jo) {
+            for (int i = 0; i < 3; i++)
+                r[i] = po[i] - k->p[j][i];
+            cross3(k->w[j], r, co);
+        }
+        for (int i = 0; i < 3; i++) {
+            Jo[i * nj + (j - 1)] = co[i];
+            Jrel[i * nj + (j - 1)] = cr[i] - co[i];
+        }
+    }
+}
+
 /* controller._extra_contacts: the sources' candidates within the region (st->region) as contacts: J_0p the
  * relative Jacobian J_r(P_r) - J_o(P_o) of the two points (J_o zero for the world's carrier 0, the floor), so the
  * row n^T J_0p qd is d(d_o)/dt and the witness velocity is zero; r (Fig. 4a) from P_o's velocity under
@@ -1641,10 +1684,7 @@ static int extra_contacts(const Step *st, Contact *out)
         Contact *c = out + n;
         const int s = cd->segment;
         double Jo[3 * NJ_MAX];
-        point_jacobian(&st->k, nj, cd->carrier, cd->witness, Jo); /* zero for the world */
-        point_jacobian(&st->k, nj, st->sg.joint[s], cd->point, c->J0p);
-        for (int i = 0; i < 3 * nj; i++)
-            c->J0p[i] -= Jo[i];
+        relative_jacobian(&st->k, nj, st->sg.joint[s], cd->point, cd->carrier, cd->witness, c->J0p, Jo);
         double row_max = 0.0;
         for (int j = 0; j < nj; j++) {
             double r = fabs(cd->normal[0] * c->J0p[j] + cd->normal[1] * c->J0p[nj + j] + cd->normal[2] * c->J0p[2 * nj + j]);
@@ -1667,10 +1707,9 @@ static int extra_contacts(const Step *st, Contact *out)
         c->activation = st->avoidance ? activation(c->distance, c->radius, st->prm->r_min) : 0.0;
         c->hold = st->prm->r_min;
         c->order = first + n;
-        repulsion_direction(c->normal, st->sg.dl[s], v, c->J0p, nj, c->direction, c->escape, &c->escape_weight);
-        memset(c->escape, 0, sizeof(c->escape)); /* no escape row (controller._extra_contacts) */
-        c->escape_weight = 0.0;
-        c->directed = 1;
+        c->environment = 1; /* d-hat_o from v, no escape row: contact_direction, when a law reads it */
+        c->directed = 0;
+        memcpy(c->side, v, sizeof(v));
         memset(c->velocity, 0, sizeof(c->velocity)); /* the approach is in the relative row */
         n++;
     }
@@ -2768,38 +2807,111 @@ static double *array_data(PyObject *obj, Py_ssize_t n, int writable, const char 
     return (double *)PyArray_DATA(a);
 }
 
-enum {
-    A_CHAIN, A_PRM, A_LINK_R, A_Q, A_PD, A_RD, A_VD, A_WD, A_CAP_A, A_CAP_B, A_CAP_VA, A_CAP_VB, A_CAP_R,
-    A_BOX_C, A_BOX_R, A_BOX_H, A_BOX_V, A_BOX_W, A_CLOUD_BLOCKS, A_CLOUD_ORDER, A_QDD_MAX, A_QDDD_MAX, A_JOINT_RANGE,
-    A_PERSON, A_STOP_DECEL, A_LAST, A_OUT, N_ARRAYS
-};
+/* plan()'s arguments: the controller's constants (arrays, then the flags). */
+enum { P_CHAIN, P_LINK_R, P_QDD_MAX, P_QDDD_MAX, P_JOINT_RANGE, P_STOP_DECEL, N_PLAN_ARRAYS };
 #define N_FLAGS 8
+#define PLAN_NAME "cobot_avoidance._kernel.plan"
 
-/* The arrays (checked float64 and C-contiguous, their sizes where fixed) and the flags of step(). */
-static int read_args(PyObject *const *argv, Py_ssize_t argc, double **ptr, Py_ssize_t *len, int *flag)
+/* step()'s arguments: the plan, then the arrays of one cycle (argv index = enum value). */
+enum {
+    A_PLAN, A_PRM, A_Q, A_PD, A_RD, A_VD, A_WD, A_CAP_A, A_CAP_B, A_CAP_VA, A_CAP_VB, A_CAP_R, A_BOX_C, A_BOX_R,
+    A_BOX_H, A_BOX_V, A_BOX_W, A_CLOUD_BLOCKS, A_CLOUD_ORDER, A_PERSON, A_LAST, N_ARGS
+};
+
+/* A controller's constants, checked and copied once (plan()): the chain (its pointers into `data`), the link
+ * radii, the limits, the stop decelerations and the flags. Immutable: what step() reads is what plan() checked. */
+typedef struct {
+    Chain ch;
+    const double *link_r, *qdd_max, *qddd_max, *joint_range, *decel; /* ns, nj, nj, 3 nj, nj: into data */
+    int flag[N_FLAGS]; /* mode, avoidance, relative, scale, law, limits, ssm, iso */
+    double data[];
+} Plan;
+
+static void plan_free(PyObject *capsule)
 {
-    static const char *names[N_ARRAYS] = {"chain", "prm", "link_r", "q", "target.position", "target.rotation",
-                                          "target.linear_velocity", "target.angular_velocity", "obstacles.positions",
-                                          "obstacles.ends", "obstacles.velocities", "obstacles.end_velocities",
-                                          "obstacles.radii", "boxes.centres", "boxes.rotations", "boxes.half_extents",
-                                          "boxes.velocities", "boxes.angular_velocities", "cloud.blocks", "cloud.order",
-                                          "qdd_max", "qddd_max",
-                                          "joint_range", "person", "stop_deceleration", "last_out", "out"};
-    Py_ssize_t sizes[N_ARRAYS] = {-1, PRM_SIZE, -1, -1, 3, 9, 3, 3, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1,
-                                  -1, -1, -1, -1, -1, OUT_SIZE, OUT_SIZE};
-    if (argc != N_ARRAYS + N_FLAGS) {
-        PyErr_Format(PyExc_TypeError, "step() takes %d arguments", N_ARRAYS + N_FLAGS);
-        return -1;
+    PyMem_RawFree(PyCapsule_GetPointer(capsule, PLAN_NAME));
+}
+
+/* plan(chain, link_r, qdd_max, qddd_max, joint_range, stop_deceleration, mode, avoidance, relative, scale, law,
+ * limits, ssm, iso): the constants of step() (see there), checked and copied, as an opaque capsule. */
+static PyObject *kernel_plan(PyObject *self, PyObject *const *argv, Py_ssize_t argc)
+{
+    static const char *names[N_PLAN_ARRAYS] = {"chain", "link_r", "qdd_max", "qddd_max", "joint_range",
+                                               "stop_deceleration"};
+    (void)self;
+    double *ptr[N_PLAN_ARRAYS];
+    Py_ssize_t len[N_PLAN_ARRAYS], total = 0;
+    int flag[N_FLAGS];
+    Chain ch;
+    if (argc != N_PLAN_ARRAYS + N_FLAGS) {
+        PyErr_Format(PyExc_TypeError, "plan() takes %d arguments", N_PLAN_ARRAYS + N_FLAGS);
+        return NULL;
     }
-    for (int i = 0; i < N_ARRAYS; i++)
-        if ((ptr[i] = array_data(argv[i], sizes[i], i == A_OUT, names[i], &len[i])) == NULL)
-            return -1;
+    for (int i = 0; i < N_PLAN_ARRAYS; i++) {
+        if ((ptr[i] = array_data(argv[i], -1, 0, names[i], &len[i])) == NULL)
+            return NULL;
+        total += len[i];
+    }
     for (int i = 0; i < N_FLAGS; i++) {
-        long v = PyLong_AsLong(argv[N_ARRAYS + i]);
+        long v = PyLong_AsLong(argv[N_PLAN_ARRAYS + i]);
         if (v == -1 && PyErr_Occurred())
-            return -1;
+            return NULL;
         flag[i] = (int)v;
     }
+    if (parse_chain(ptr[P_CHAIN], len[P_CHAIN], &ch) != 0) {
+        PyErr_SetString(PyExc_ValueError, "chain: inconsistent header or sizes (see _kernel.c)");
+        return NULL;
+    }
+    const int nj = ch.nj;
+    if (len[P_LINK_R] != ch.ns || len[P_QDD_MAX] != nj || len[P_QDDD_MAX] != nj || len[P_JOINT_RANGE] != 3 * nj
+        || len[P_STOP_DECEL] != nj) {
+        PyErr_Format(PyExc_TypeError, "qdd_max, qddd_max, stop_deceleration: expected %d values, joint_range %d, "
+                     "link_r %d", nj, 3 * nj, ch.ns);
+        return NULL;
+    }
+    if (flag[4] != LAW_PAPER && flag[4] != LAW_SMOOTH && flag[4] != LAW_CLIK) {
+        PyErr_SetString(PyExc_ValueError, "law: unknown code (layout.KERNEL_LAWS)");
+        return NULL;
+    }
+    if (flag[6] != SSM_OFF && flag[6] != SSM_STOP && flag[6] != SSM_SCALE) {
+        PyErr_SetString(PyExc_ValueError, "ssm: unknown code (layout.KERNEL_SSM)");
+        return NULL;
+    }
+    Plan *pl = PyMem_RawMalloc(sizeof(Plan) + sizeof(double) * (size_t)total);
+    if (pl == NULL)
+        return PyErr_NoMemory();
+    const double **copies[N_PLAN_ARRAYS] = {NULL, &pl->link_r, &pl->qdd_max, &pl->qddd_max, &pl->joint_range,
+                                            &pl->decel};
+    double *at = pl->data;
+    for (int i = 0; i < N_PLAN_ARRAYS; i++) {
+        memcpy(at, ptr[i], sizeof(double) * (size_t)len[i]);
+        if (copies[i] != NULL)
+            *copies[i] = at;
+        at += len[i];
+    }
+    parse_chain(pl->data, len[P_CHAIN], &pl->ch); /* checked above: the same values */
+    memcpy(pl->flag, flag, sizeof(flag));
+    PyObject *capsule = PyCapsule_New(pl, PLAN_NAME, plan_free);
+    if (capsule == NULL)
+        PyMem_RawFree(pl);
+    return capsule;
+}
+
+/* step()'s arrays (checked float64 and C-contiguous, their sizes where fixed) into ptr and len (by argv index). */
+static int read_args(PyObject *const *argv, Py_ssize_t argc, const Plan *pl, double **ptr, Py_ssize_t *len)
+{
+    static const char *names[N_ARGS] = {"plan", "prm", "q", "target.position", "target.rotation",
+                                        "target.linear_velocity", "target.angular_velocity", "obstacles.positions",
+                                        "obstacles.ends", "obstacles.velocities", "obstacles.end_velocities",
+                                        "obstacles.radii", "boxes.centres", "boxes.rotations", "boxes.half_extents",
+                                        "boxes.velocities", "boxes.angular_velocities", "cloud.blocks", "cloud.order",
+                                        "person", "last_out"};
+    const Py_ssize_t sizes[N_ARGS] = {0, PRM_SIZE, pl->ch.nj, 3, 9, 3, 3, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1,
+                                      -1, -1, OUT_SIZE};
+    for (int i = A_PRM; i < N_ARGS; i++)
+        if ((ptr[i] = array_data(argv[i], sizes[i], 0, names[i], &len[i])) == NULL)
+            return -1;
+    (void)argc;
     return 0;
 }
 
@@ -2849,20 +2961,21 @@ static int parse_obstacles(PyObject *const *argv, double *const *ptr, const Py_s
 }
 
 /* The state, target, limits and flags of step() into `st` (its arrays' sizes already checked). */
-static void fill_step(Step *st, double *const *ptr, const Py_ssize_t *len, const int *flag)
+static void fill_step(Step *st, const Plan *pl, double *const *ptr, const Py_ssize_t *len)
 {
+    const int *flag = pl->flag;
     st->q = ptr[A_Q];
     st->p_d = ptr[A_PD];
     st->R_d = ptr[A_RD];
     st->v_d = ptr[A_VD];
     st->w_d = ptr[A_WD];
-    st->link_r = ptr[A_LINK_R];
+    st->link_r = pl->link_r;
     st->last_qd = ptr[A_LAST] + OUT_QD;
     st->last_qdd = ptr[A_LAST] + OUT_QDD;
     st->last_joint_limited = ptr[A_LAST] + OUT_JOINT_LIMITED;
-    st->qdd_max = ptr[A_QDD_MAX];
-    st->qddd_max = ptr[A_QDDD_MAX];
-    st->joint_range = ptr[A_JOINT_RANGE];
+    st->qdd_max = pl->qdd_max;
+    st->qddd_max = pl->qddd_max;
+    st->joint_range = pl->joint_range;
     st->mode = flag[0];
     st->avoidance = flag[1];
     st->relative = flag[2];
@@ -2872,7 +2985,7 @@ static void fill_step(Step *st, double *const *ptr, const Py_ssize_t *len, const
     st->ssm = flag[6];
     st->iso = flag[7];
     st->person = len[A_PERSON] > 0 ? ptr[A_PERSON] : NULL;
-    st->decel = ptr[A_STOP_DECEL];
+    st->decel = pl->decel;
     st->reaction = st->prm->dt + st->prm->data_age + st->prm->ssm_latency;
     st->region = st->iso ? ISO_RADIUS_MAX : st->prm->r_sup;
     st->qdd_finite = 1;
@@ -2882,45 +2995,30 @@ static void fill_step(Step *st, double *const *ptr, const Py_ssize_t *len, const
 }
 
 /* The arguments of step() into `st` (and the structures it points to); -1 with a Python exception. */
-static int parse_step(PyObject *const *argv, Py_ssize_t argc, Step *st, Chain *ch, Prm *prm, ObstacleSet *obs,
-                      double **out)
+static int parse_step(PyObject *const *argv, Py_ssize_t argc, Step *st, Prm *prm, ObstacleSet *obs)
 {
-    double *ptr[N_ARRAYS];
-    Py_ssize_t len[N_ARRAYS];
-    int flag[N_FLAGS];
-    if (read_args(argv, argc, ptr, len, flag) != 0)
-        return -1;
-    if (parse_chain(ptr[A_CHAIN], len[A_CHAIN], ch) != 0) {
-        PyErr_SetString(PyExc_ValueError, "chain: inconsistent header or sizes (see _kernel.c)");
+    double *ptr[N_ARGS];
+    Py_ssize_t len[N_ARGS];
+    if (argc != N_ARGS) {
+        PyErr_Format(PyExc_TypeError, "step() takes %d arguments", N_ARGS);
         return -1;
     }
-    const int nj = ch->nj;
-    if (len[A_Q] != nj || len[A_LINK_R] != ch->ns || len[A_QDD_MAX] != nj || len[A_QDDD_MAX] != nj
-        || len[A_JOINT_RANGE] != 3 * nj || len[A_STOP_DECEL] != nj) {
-        PyErr_Format(PyExc_TypeError, "q, qdd_max, qddd_max, stop_deceleration: expected %d values, joint_range %d, "
-                     "link_r %d", nj, 3 * nj, ch->ns);
+    const Plan *pl = PyCapsule_GetPointer(argv[A_PLAN], PLAN_NAME);
+    if (pl == NULL)
         return -1;
-    }
+    if (read_args(argv, argc, pl, ptr, len) != 0)
+        return -1;
     if (parse_obstacles(argv, ptr, len, obs) != 0)
         return -1;
     if (len[A_PERSON] != 0 && len[A_PERSON] != obs->M + obs->K) {
         PyErr_SetString(PyExc_TypeError, "person: expected one flag per obstacle (capsules, then boxes) or none");
         return -1;
     }
-    if (flag[4] != LAW_PAPER && flag[4] != LAW_SMOOTH && flag[4] != LAW_CLIK) {
-        PyErr_SetString(PyExc_ValueError, "law: unknown code (layout.KERNEL_LAWS)");
-        return -1;
-    }
-    if (flag[6] != SSM_OFF && flag[6] != SSM_STOP && flag[6] != SSM_SCALE) {
-        PyErr_SetString(PyExc_ValueError, "ssm: unknown code (layout.KERNEL_SSM)");
-        return -1;
-    }
     *prm = parse_prm(ptr[A_PRM]);
-    st->ch = ch;
+    st->ch = &pl->ch;
     st->prm = prm;
     st->obs = obs;
-    fill_step(st, ptr, len, flag);
-    *out = ptr[A_OUT];
+    fill_step(st, pl, ptr, len);
     return 0;
 }
 
@@ -2978,7 +3076,7 @@ static const Contact *law_contacts(Step *st, Strongest *heap, Contact *closest, 
         contact_direction(st, closest);
         memcpy(st->pair.witness, closest->witness, sizeof(closest->witness));
     }
-    const Contact *law_closest = st->pair.segment >= 0 ? closest : NULL;
+    Contact *law_closest = st->pair.segment >= 0 ? closest : NULL;
     const int n_extra = extra_contacts(st, extras); /* floor, self (environment) */
     for (int i = 0; i < n_extra; i++) {
         if (law_closest == NULL || extras[i].distance < law_closest->distance)
@@ -2986,6 +3084,8 @@ static const Contact *law_contacts(Step *st, Strongest *heap, Contact *closest, 
         if (collect && extras[i].activation > 0.0) /* controller._pairs' tail */
             keep_strongest(heap, &extras[i]);
     }
+    if (st->law == LAW_PAPER && law_closest != NULL && law_closest->activation > 0.0)
+        contact_direction(st, law_closest); /* paper_law reads it (the smooth law: its engaged pairs') */
     return law_closest;
 }
 
@@ -3059,35 +3159,83 @@ static void step(Step *st, double *out)
 }
 
 /*
- * step(chain, prm, link_r, q, p_d, R_d, v_d, w_d, cap_a, cap_b, cap_va, cap_vb, cap_r, box_c, box_R, box_h,
- *      box_v, box_w, cloud_blocks, cloud_order, qdd_max, qddd_max, joint_range, person, stop_deceleration,
- *      last_out, out, mode, avoidance, relative, scale, law, limits, ssm, iso)
- * Capsules (M): ends a, b (M x 3; b may be the same array as a: spheres), their velocities, radii (M);
- * cloud_blocks, cloud_order: the capsules' clouds.CloudIndex (empty: none; used only while it and the
- * capsules' arrays are read-only, see cloud_pairs);
- * boxes (K): obstacles.BoxSet's centres, rotations (K x 3 x 3), half extents, velocities, angular
- * velocities, read in place; qdd_max, qddd_max: the joints' acceleration and jerk limits (nj each, inf:
- * none); joint_range: the joints' lower and upper position limits and braking decelerations (nj each,
- * controller._joint_range). last_out: the previous result vector (its q-dot feeds the relative-speed
- * ramp, its q-dot and q-ddot the limits stage); out: written. law: LAW_PAPER, LAW_SMOOTH or LAW_CLIK
- * (layout.KERNEL_LAWS); limits: 1 to apply the limits stage (and, for the smooth law, shape the feedback
- * terms). Speed and separation monitoring: person: one flag per obstacle (capsules, then boxes), 1 for a
- * person's limb (empty: none is); stop_deceleration: separation.StopData.deceleration (nj); ssm: SSM_OFF,
- * SSM_STOP or SSM_SCALE (layout.KERNEL_SSM); iso: 1 for radius_model "iso15066" (r = S_p, the region
- * ISO_RADIUS_MAX); prm[PRM_DATA_AGE]: the obstacle data's age, part of T_r.
+ * step(plan, prm, q, p_d, R_d, v_d, w_d, cap_a, cap_b, cap_va, cap_vb, cap_r, box_c, box_R, box_h, box_v, box_w,
+ *      cloud_blocks, cloud_order, person, last_out) -> out
+ * plan: plan(chain, link_r, qdd_max, qddd_max, joint_range, stop_deceleration, mode, avoidance, relative, scale,
+ * law, limits, ssm, iso), the controller's constants: qdd_max, qddd_max: the joints' acceleration and jerk
+ * limits (nj each, inf: none); joint_range: the joints' lower and upper position limits and braking
+ * decelerations (nj each, controller._joint_range); stop_deceleration: separation.StopData.deceleration (nj);
+ * law: LAW_PAPER, LAW_SMOOTH or LAW_CLIK (layout.KERNEL_LAWS); limits: 1 to apply the limits stage (and, for the
+ * smooth law, shape the feedback terms); ssm: SSM_OFF, SSM_STOP or SSM_SCALE (layout.KERNEL_SSM); iso: 1 for
+ * radius_model "iso15066" (r = S_p, the region ISO_RADIUS_MAX).
+ * Per cycle: prm (layout.PARAMS, then prm[PRM_DATA_AGE]: the obstacle data's age, part of T_r); capsules (M):
+ * ends a, b (M x 3; b may be the same array as a: spheres), their velocities, radii (M); boxes (K):
+ * obstacles.BoxSet's centres, rotations (K x 3 x 3), half extents, velocities, angular velocities, read in place;
+ * cloud_blocks, cloud_order: the capsules' clouds.CloudIndex (empty: none; used only while it and the capsules'
+ * arrays are read-only, see cloud_pairs); person: one flag per obstacle (capsules, then boxes), 1 for a person's
+ * limb (empty: none is); last_out: the previous result vector (its q-dot feeds the relative-speed ramp, its q-dot
+ * and q-ddot the limits stage). Returns the new result vector (layout.py).
  */
 static PyObject *kernel_step(PyObject *self, PyObject *const *argv, Py_ssize_t argc)
 {
     (void)self;
     Step st;
-    Chain ch;
     Prm prm;
     ObstacleSet obs;
-    double *out;
-    if (parse_step(argv, argc, &st, &ch, &prm, &obs, &out) != 0)
+    if (parse_step(argv, argc, &st, &prm, &obs) != 0)
         return NULL;
-    step(&st, out);
-    Py_RETURN_NONE;
+    npy_intp size = OUT_SIZE;
+    PyObject *out = PyArray_SimpleNew(1, &size, NPY_DOUBLE);
+    if (out == NULL)
+        return NULL;
+    step(&st, (double *)PyArray_DATA((PyArrayObject *)out));
+    return out;
+}
+
+/*
+ * environment_candidates(plan, prm, q) -> ((segment, code, distance, x), ...)
+ * The floor's and the self pairs' candidates (floor_candidates, self_candidates) within the region at q, in
+ * step()'s order: what environment.Floor/SelfPairs.candidates list, for tests of the pairs self_candidates
+ * skips unmeasured (tests/test_kernel_pairs.py).
+ */
+static PyObject *kernel_environment_candidates(PyObject *self, PyObject *const *argv, Py_ssize_t argc)
+{
+    (void)self;
+    if (argc != 3) {
+        PyErr_SetString(PyExc_TypeError, "environment_candidates() takes 3 arguments");
+        return NULL;
+    }
+    const Plan *pl = PyCapsule_GetPointer(argv[0], PLAN_NAME);
+    if (pl == NULL)
+        return NULL;
+    const double *prm_a = array_data(argv[1], PRM_SIZE, 0, "prm", NULL), *q = array_data(argv[2], pl->ch.nj, 0, "q",
+                                                                                           NULL);
+    if (prm_a == NULL || q == NULL)
+        return NULL;
+    Step st;
+    Prm prm = parse_prm(prm_a);
+    Candidate cand[EXTRA_MAX];
+    memset(&st, 0, sizeof(st));
+    st.ch = &pl->ch;
+    st.prm = &prm;
+    st.q = q;
+    st.link_r = pl->link_r;
+    st.iso = pl->flag[7];
+    st.region = st.iso ? ISO_RADIUS_MAX : prm.r_sup;
+    kinematics(st.ch, q, &st.k);
+    segments_of(st.ch, &st.k, &st.sg);
+    int n = floor_candidates(&st, st.region, cand);
+    n += self_candidates(&st, st.region, cand + n);
+    PyObject *out = PyTuple_New(n);
+    for (int i = 0; out != NULL && i < n; i++) {
+        PyObject *e = Py_BuildValue("(indd)", cand[i].segment, cand[i].code, cand[i].distance, cand[i].x);
+        if (e == NULL) {
+            Py_CLEAR(out);
+            break;
+        }
+        PyTuple_SET_ITEM(out, i, e);
+    }
+    return out;
 }
 
 /* ----------------------------------------------------------------------------------------------
@@ -3254,7 +3402,12 @@ static PyObject *kernel_cloud_index(PyObject *self, PyObject *const *argv, Py_ss
 }
 
 static PyMethodDef methods[] = {
-    {"step", (PyCFunction)(void (*)(void))kernel_step, METH_FASTCALL, "One control cycle (see controller.py); writes into `out`."},
+    {"plan", (PyCFunction)(void (*)(void))kernel_plan, METH_FASTCALL,
+     "A controller's constants for step(), checked and copied once (see _kernel.c)."},
+    {"step", (PyCFunction)(void (*)(void))kernel_step, METH_FASTCALL,
+     "One control cycle (see controller.py); returns the result vector."},
+    {"environment_candidates", (PyCFunction)(void (*)(void))kernel_environment_candidates, METH_FASTCALL,
+     "The floor's and the self pairs' candidates at q (tests; see _kernel.c)."},
     {"cloud_index", (PyCFunction)(void (*)(void))kernel_cloud_index, METH_FASTCALL,
      "A cloud's voxels and its points voxel by voxel (clouds.CloudIndex)."},
     {NULL, NULL, 0, NULL},

@@ -397,6 +397,7 @@ class Controller:
         #: What the law's closest engaged pair was at the last step: ``"floor"``, ``"self:<segment>"``,
         #: ``"obstacle <k>"``, or ``None`` when nothing engaged it (the result's ``engaged`` slot).
         self.last_engaged: str | None = None
+        self._engaged_names: dict[int, str] = {}  # describe() of the codes seen (_engaged_name)
         self._prm = np.array([np.nan if getattr(p, name) is None else getattr(p, name) for name in layout.PARAMS]
                              + [0.0] * len(layout.STEP_PARAMS), dtype=float)  # floor_height None: NaN; data_age
         self._qdd_max = np.ascontiguousarray(limits.resolve(p.qdd_max, self.robot.acceleration_limit, self.nv,
@@ -440,6 +441,9 @@ class Controller:
         self._kernel_step = kernel.step if self.backend != "numpy" else None
         self._chain = (np.concatenate([_chain_array(self.robot), _environment_array(self.robot, self._sources)])
                        if self.backend != "numpy" else None)
+        #: The kernel's copy of this controller's constants (_kernel.c plan): checked once, not every step.
+        self._plan = (kernel.plan(self._chain, self._link_r, self._qdd_max, self._qddd_max, self._joint_range,
+                                  self._stop_decel, *self._flags) if self.backend != "numpy" else None)
         self._last = np.zeros(OUT_SIZE)  # the previous result vector (its q̇ feeds the relative ramp)
         self._stopped = STOP_NONE
         self._stop_stamp: float | None = None  # newest finite stamp seen up to the fault
@@ -496,34 +500,37 @@ class Controller:
         cannot end a stop of stamped data). A non-finite command (non-finite q or target) is also
         replaced by zero and reported as a stop, for that step only.
         """
-        t0 = time.perf_counter()
+        t0 = _perf_counter()
         if not isinstance(obstacles, Obstacles) or not isinstance(target, Target):
             bad = "obstacles" if not isinstance(obstacles, Obstacles) else "target"
             raise InputError(bad, f"must be {'an Obstacles' if bad == 'obstacles' else 'a Target'}, got "
                              f"{type(obstacles if bad == 'obstacles' else target).__name__}",
                              "Obstacles.from_arrays(...)" if bad == "obstacles" else "Target(position, rotation, ...)")
-        fault = self._sensor_fault(obstacles, now)
-        out = np.empty(OUT_SIZE)
         stamp = getattr(obstacles, "stamp", None)
-        age = 0.0 if now is None or stamp is None else float(now) - float(stamp)
-        self._age = age if np.isfinite(age) and age > 0.0 else 0.0
+        if now is None and stamp is None:  # simulation: the data is current (what _sensor_fault says then)
+            fault, self._age = STOP_NONE, 0.0
+        else:
+            fault = self._sensor_fault(obstacles, now)
+            age = 0.0 if now is None or stamp is None else float(now) - float(stamp)
+            self._age = age if 0.0 < age < _INF else 0.0  # finite and positive, else 0
         if self._kernel_step is not None:
-            if np.ndim(q) != 1:  # the kernel checks the size only: a (1, nv) q would pass there
-                raise InputError("q", f"has shape {np.shape(q)}", f"{self.nv} joint angles in rad (the robot's nv)")
-            mode, avoid, relative, scale, law, limits_on, ssm, iso = self._flags
+            if (type(q) is not _ndarray or q.ndim != 1) and np.ndim(q) != 1:  # the kernel checks the size only:
+                raise InputError("q", f"has shape {np.shape(q)}",  # a (1, nv) q would pass there
+                                 f"{self.nv} joint angles in rad (the robot's nv)")
             self._prm[_PRM_DATA_AGE] = self._age
-            person = self._person_flags(obstacles)
+            person = _NO_PERSON if obstacles.kinds is None else self._person_flags(obstacles)
             bx = obstacles.boxes
             boxes = _NO_BOXES if bx is None else (bx.centres, bx.rotations, bx.half_extents, bx.velocities,
                                                    bx.angular_velocities)
             cloud = obstacles.index
             index = _NO_INDEX if cloud is None else (cloud.blocks, cloud.order)  # (clouds.CloudIndex)
+            pos, vel = obstacles.positions, obstacles.velocities
+            ends, end_vel = obstacles.ends, obstacles.end_velocities  # (obstacles.b, .vb without the properties)
             try:
-                self._kernel_step(self._chain, self._prm, self._link_r, q, target.position, target.rotation,
-                                  target.linear_velocity, target.angular_velocity, obstacles.positions, obstacles.b,
-                                  obstacles.velocities, obstacles.vb, obstacles.radii, *boxes, *index,
-                                  self._qdd_max, self._qddd_max, self._joint_range, person, self._stop_decel,
-                                  self._last, out, mode, avoid, relative, scale, law, limits_on, ssm, iso)
+                out = self._kernel_step(self._plan, self._prm, q, target.position, target.rotation,
+                                        target.linear_velocity, target.angular_velocity, pos,
+                                        pos if ends is None else ends, vel, vel if end_vel is None else end_vel,
+                                        obstacles.radii, *boxes, *index, person, self._last)
             except TypeError:  # not float64 / not contiguous / wrong size: convert, validate, retry
                 args = _as_kernel_args((q, target.position, target.rotation, target.linear_velocity,
                                         target.angular_velocity, obstacles.positions, obstacles.velocities,
@@ -531,37 +538,47 @@ class Controller:
                 b, vb = (args[5], args[6]) if obstacles.ends is None else (
                     np.ascontiguousarray(obstacles.b, float), np.ascontiguousarray(obstacles.vb, float))
                 boxes = tuple(np.ascontiguousarray(a, dtype=float) for a in boxes)
-                self._kernel_step(self._chain, self._prm, self._link_r, *args[:6], b, args[6], vb, args[7], *boxes,
-                                  *_NO_INDEX, self._qdd_max, self._qddd_max, self._joint_range, person,
-                                  self._stop_decel, self._last, out, mode, avoid, relative, scale, law, limits_on, ssm,
-                                  iso)
+                out = self._kernel_step(self._plan, self._prm, *args[:6], b, args[6], vb, args[7], *boxes, *_NO_INDEX,
+                                        person, self._last)
             self.last_repulsion = None
             if self._hybrid:
                 self.last_repulsion = np.zeros(self.nv)
-                if (avoid and out[OUT_DISTANCE] < self.params.r_sup and not int(out[OUT_NONFINITE])
+                if (self.avoidance and out[OUT_DISTANCE] < self.params.r_sup and not int(out[OUT_NONFINITE])
                         and fault == STOP_NONE):
                     self._step_numpy(q, target, obstacles, out)
         else:
+            out = _empty(OUT_SIZE)
             q = _as_kernel_args((q, target.position, target.rotation, target.linear_velocity,
                                  target.angular_velocity, obstacles.positions, obstacles.velocities,
                                  obstacles.radii), self.nv)[0]
             flags = obstacle_flags(obstacles)  # judged by _latch; keep NaN out of the linear algebra
             self._step_numpy(q, target, Obstacles.empty() if flags else obstacles, out)
             out[OUT_NONFINITE] = float(int(out[OUT_NONFINITE]) | flags)
-        fault = self._latch(fault, int(out[OUT_NONFINITE]), stamp, now)
+        flags = out.item(OUT_NONFINITE)
+        if fault != STOP_NONE or flags != 0.0 or stamp is not None or self._stopped != STOP_NONE:
+            fault = self._latch(fault, int(flags), stamp, now)  # (with none of these, _latch returns STOP_NONE)
         if fault != STOP_NONE:
             out[OUT_QDD:OUT_QDD + self.nv] = -self.last_qd / self.params.dt
             out[OUT_QD:OUT_QD + layout.NJ_MAX] = 0.0
             out[OUT_SATURATED] = out[OUT_LIMITED] = out[OUT_JOINT_LIMITED] = 0.0
             out[OUT_SPEED_SCALE] = 0.0  # the task's reference waits
         out[OUT_STOP] = fault
-        code = int(out[OUT_ENGAGED])
-        self.last_engaged = None if code == -1 else environment.describe(code, self._segment_names)
+        code = out.item(OUT_ENGAGED)
+        self.last_engaged = None if code == -1.0 else self._engaged_name(int(code))
         self._last = out
-        elapsed = time.perf_counter() - t0
+        elapsed = _perf_counter() - t0
         out[OUT_CYCLE_TIME] = elapsed
         out[OUT_OVERRUN] = elapsed > self.params.dt
         return StepResult(out, self.nv)
+
+    def _engaged_name(self, code: int) -> str:
+        """:func:`environment.describe` of a ``Contact.obstacle`` code, remembered (the step reports it every cycle)."""
+        name = self._engaged_names.get(code)
+        if name is None:
+            if len(self._engaged_names) >= _ENGAGED_NAMES_MAX:
+                self._engaged_names.clear()
+            name = self._engaged_names[code] = environment.describe(code, self._segment_names)
+        return name
 
     def _person_flags(self, obstacles: Obstacles) -> np.ndarray:
         """The kernel's person flags, one per obstacle (1.0 for a kind ``human:*``), empty when no
@@ -920,6 +937,11 @@ def _as_kernel_args(args, nv: int):
     return converted
 
 
+_perf_counter = time.perf_counter
+_empty = np.empty
+_ndarray = np.ndarray
+_INF = float("inf")
+_ENGAGED_NAMES_MAX = 4096  # _engaged_name's memory: cleared when full (a cloud's capsules are many)
 _ONES = np.ones(layout.NJ_MAX)
 _ONES.setflags(write=False)
 _NO_BOXES = (np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)))

@@ -1,0 +1,147 @@
+"""The compiled step's floor and self pairs (``_kernel.c``: self_candidates, extra_contacts) against the numpy
+reference (``environment.Floor``/``SelfPairs``, ``controller._extra_contacts``), which measures every listed pair.
+
+The kernel skips a self pair unmeasured when the bounding spheres of its two segments (centre the middle,
+radius half the length) are at least r_sup + r_fitted(o) + r_link(s) (+1e-9 m) apart: the axes are then at
+least r_sup apart beyond the radii, so the pair is no candidate. It also computes an environment contact's
+repulsion direction only when a law reads it (the paper law's closest pair, the smooth law's engaged rows).
+Oracles, the numpy reference in both tests:
+
+* the candidates themselves (``_kernel.environment_candidates``): the same pairs in the same order, d_o to
+  1e-12 m, on random and nearly straight configurations where the bound is close to tight (collinear
+  segments end to end: it is exact there) for the pairs near the region's edge, on both sides of it;
+* the whole step: every field of the result vector to 1e-9 (``test_kernel_smooth.assert_same_step``), on
+  random states of the Panda (88 self pairs) and the UR5 whose pairs are skipped, kept, candidates engaged
+  or not, and the law's engaged pair (counted by the test with its own bound and the reference's contacts).
+  Far pairs barely move the command (their rows are weak and seldom active), hence the first test.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+
+from cobot_avoidance import Controller, Obstacles, Params, Robot, Target, environment
+from cobot_avoidance.controller import _KERNEL
+from cobot_avoidance.controller import OUT_QD
+from cobot_avoidance.obstacles import Sphere
+from test_kernel_smooth import assert_same_step, reference_floor
+
+VARIANTS = {
+    "safe": lambda: Params.preset("safe"),
+    "safe-relative": lambda: Params.preset("safe", radius_speed="relative"),
+    "paper+floor+self": lambda: Params(floor_height=0.0, self_clearance=True, link_radius="capsule"),
+}
+
+
+@functools.lru_cache(maxsize=None)
+def _pair(name: str, variant: str) -> tuple[Controller, Controller]:
+    robot = Robot.load(name)
+    p = VARIANTS[variant]()
+    return Controller(robot, p, "I", backend="kernel"), Controller(robot, p, "I", backend="numpy")
+
+
+def _sphere_bound_skips(ctrl: Controller, q: np.ndarray) -> tuple[int, int, int]:
+    """For ``ctrl``'s self pairs at q: how many the bounding-sphere bound skips, how many it keeps, and how many
+    lie within 5 mm of it (either side), computed here from the segments' ends."""
+    src = next(s for s in ctrl._sources if isinstance(s, environment.SelfPairs))
+    pts = ctrl.robot.kinematics(q).points
+    a, b = pts[ctrl._seg_a], pts[ctrl._seg_b]
+    centre, half = 0.5 * (a + b), 0.5 * np.linalg.norm(b - a, axis=1)
+    skipped = kept = near = 0
+    for s, o in src.pairs:
+        slack = (np.linalg.norm(centre[s] - centre[o]) - half[s] - half[o]
+                 - (ctrl.params.r_sup + src.fitted[o] + ctrl._link_r[s]))
+        skipped += slack >= 0.0
+        kept += slack < 0.0
+        near += abs(slack) < 0.005
+    return skipped, kept, near
+
+
+def _state(robot: Robot, rng) -> tuple[np.ndarray, Target, Obstacles, np.ndarray]:
+    lo, hi = np.maximum(robot.lower_limit, -np.pi), np.minimum(robot.upper_limit, np.pi)
+    q = rng.uniform(lo, hi)
+    pose = robot.ee_pose(q)
+    target = Target(pose.translation + rng.normal(0.0, 0.05, 3), pose.rotation)
+    pts = robot.kinematics(q).points
+    spheres = [Sphere(pts[int(rng.integers(len(pts)))] + rng.normal(0.0, 0.15, 3), 0.05, rng.normal(0.0, 0.3, 3))
+               for _ in range(int(rng.integers(0, 2)))]
+    last_qd = rng.uniform(-1.5, 1.5, robot.nv) * (rng.random() < 0.7)
+    return q, target, Obstacles.of(spheres), last_qd
+
+
+@pytest.mark.usefixtures("kernel_built")
+@pytest.mark.parametrize("variant", list(VARIANTS))
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+def test_the_skipped_and_lazily_directed_pairs_change_no_field(name, variant):
+    fast, plain = _pair(name, variant)
+    assert fast.backend == "kernel" and plain.backend == "numpy"
+    robot = fast.robot
+    rng = np.random.default_rng([*VARIANTS].index(variant) * 10 + ["panda", "ur5"].index(name))
+    seen = dict(skipped=0, kept=0, near=0, candidates=0, not_engaged=0, engaged=0, law_self=0)
+    for _ in range(60):
+        q, target, obstacles, last_qd = _state(robot, rng)
+        last = np.zeros_like(fast._last)
+        last[OUT_QD:OUT_QD + robot.nv] = last_qd
+        fast._last, plain._last = last.copy(), last.copy()
+        a = fast.step(q, target, obstacles).out.copy()
+        b = plain.step(q, target, obstacles).out.copy()
+        assert fast.last_engaged == plain.last_engaged
+        assert_same_step(a, b, fast.params.dt, fast.params.law == "paper",
+                         functools.partial(reference_floor, plain, q, target, obstacles, last))
+        skipped, kept, near = _sphere_bound_skips(fast, q)
+        plain._last = last.copy()
+        extra = [c for c in plain._extra_contacts(robot.kinematics(q)) if c.obstacle <= environment.SELF]
+        seen["skipped"] += skipped
+        seen["kept"] += kept
+        seen["near"] += near
+        seen["candidates"] += len(extra)
+        seen["engaged"] += sum(c.activation > 0.0 for c in extra)
+        seen["not_engaged"] += sum(c.activation <= 0.0 for c in extra)
+        seen["law_self"] += str(plain.last_engaged).startswith("self")
+    # the states exercise every branch: pairs skipped, kept, near the bound, candidates engaged and not, and
+    # a self pair as the law's engaged one
+    assert min(seen.values()) >= 3, seen
+
+
+def _sphere_slack(ctrl: Controller, q: np.ndarray) -> dict[tuple[int, int], float]:
+    """Per self pair (s, o) at q: the bounding spheres' lower bound on d_o less the region, in [m] (>= 0: skipped)."""
+    src = next(s for s in ctrl._sources if isinstance(s, environment.SelfPairs))
+    pts = ctrl.robot.kinematics(q).points
+    a, b = pts[ctrl._seg_a], pts[ctrl._seg_b]
+    centre, half = 0.5 * (a + b), 0.5 * np.linalg.norm(b - a, axis=1)
+    return {(s, o): float(np.linalg.norm(centre[s] - centre[o]) - half[s] - half[o] - src.fitted[o]
+                          - ctrl._link_r[s] - ctrl._region) for s, o in src.pairs}
+
+
+@pytest.mark.usefixtures("kernel_built")
+@pytest.mark.parametrize("r_sup", [0.15, 0.3])
+@pytest.mark.parametrize("name", ["panda", "ur5", "ur5e"])
+def test_the_kernel_lists_the_reference_candidates(name, r_sup):
+    """Every candidate of environment.Floor and SelfPairs (which measure every pair), and no other, in order,
+    d_o to 1e-12 m and x to 1e-9. On the Panda, pairs whose bound is within 1 cm of skipping them are among them
+    (a bound too eager by that much would drop them; the UR arms' candidates seldom come near it, the bound is
+    the same code); on every arm, skipped pairs within 1 cm of being kept."""
+    robot = Robot.load(name)
+    ctrl = Controller(robot, Params.preset("safe", r_sup=r_sup), "I", backend="kernel")
+    rng = np.random.default_rng(int(r_sup * 100) + len(name))
+    lo, hi = np.maximum(robot.lower_limit, -np.pi), np.minimum(robot.upper_limit, np.pi)
+    at_risk = just_skipped = 0
+    for k in range(300):
+        # random, or nearly straight (every joint near 0 or pi: segments close to collinear)
+        q = rng.uniform(lo, hi) if k % 2 else np.clip(rng.choice([0.0, np.pi], robot.nv)
+                                                      + rng.normal(0.0, 0.15, robot.nv), lo, hi)
+        pts = robot.kinematics(q).points
+        ref = [c for src in ctrl._sources
+               for c in src.candidates(pts, ctrl._seg_a, ctrl._seg_b, ctrl._link_r, ctrl._region)]
+        got = _KERNEL.environment_candidates(ctrl._plan, ctrl._prm, q)
+        assert [(c.segment, c.code) for c in ref] == [(s, code) for s, code, _, _ in got]
+        np.testing.assert_allclose([d for _, _, d, _ in got], [c.distance for c in ref], rtol=0, atol=1e-12)
+        np.testing.assert_allclose([x for _, _, _, x in got], [c.x for c in ref], rtol=0, atol=1e-9)
+        slack = _sphere_slack(ctrl, q)
+        listed = {(s, environment.SELF - code) for s, code, _, _ in got if code <= environment.SELF}
+        at_risk += sum(-0.01 < slack[p] < 0.0 for p in listed)
+        just_skipped += sum(0.0 <= v < 0.01 for v in slack.values())
+    assert (at_risk >= 5 or name != "panda") and just_skipped >= 5, (at_risk, just_skipped)
