@@ -1,9 +1,10 @@
 """The compiled step's floor and self pairs (``_kernel.c``: self_candidates, extra_contacts) against the numpy
 reference (``environment.Floor``/``SelfPairs``, ``controller._extra_contacts``), which measures every listed pair.
 
-The kernel skips a self pair unmeasured when the bounding spheres of its two segments (centre the middle,
-radius half the length) are at least r_sup + r_fitted(o) + r_link(s) (+1e-9 m) apart: the axes are then at
-least r_sup apart beyond the radii, so the pair is no candidate. It also computes an environment contact's
+The kernel skips a self pair unmeasured when a lower bound on the distance of its two axes is at least
+r_sup + r_fitted(o) + r_link(s) (+1e-9 m): the distance of the segments' bounding spheres (centre the middle,
+radius half the length), or of segment s from o's middle less o's half length. The pair is then no
+candidate. It also computes an environment contact's
 repulsion direction only when a law reads it (the paper law's closest pair, the smooth law's engaged rows).
 Oracles, the numpy reference in both tests:
 
@@ -43,21 +44,21 @@ def _pair(name: str, variant: str) -> tuple[Controller, Controller]:
     return Controller(robot, p, "I", backend="kernel"), Controller(robot, p, "I", backend="numpy")
 
 
-def _sphere_bound_skips(ctrl: Controller, q: np.ndarray) -> tuple[int, int, int]:
-    """For ``ctrl``'s self pairs at q: how many the bounding-sphere bound skips, how many it keeps, and how many
-    lie within 5 mm of it (either side), computed here from the segments' ends."""
+def _bound_slack(ctrl: Controller, q: np.ndarray) -> dict[tuple[int, int], float]:
+    """Per self pair (s, o) at q: the larger of the two lower bounds on its axes' distance (module docstring),
+    computed here from the segments' ends, less the region and the two radii, in [m] (>= 0: skipped)."""
     src = next(s for s in ctrl._sources if isinstance(s, environment.SelfPairs))
     pts = ctrl.robot.kinematics(q).points
     a, b = pts[ctrl._seg_a], pts[ctrl._seg_b]
     centre, half = 0.5 * (a + b), 0.5 * np.linalg.norm(b - a, axis=1)
-    skipped = kept = near = 0
+    out = {}
     for s, o in src.pairs:
-        slack = (np.linalg.norm(centre[s] - centre[o]) - half[s] - half[o]
-                 - (ctrl.params.r_sup + src.fitted[o] + ctrl._link_r[s]))
-        skipped += slack >= 0.0
-        kept += slack < 0.0
-        near += abs(slack) < 0.005
-    return skipped, kept, near
+        d = b[s] - a[s]
+        t = np.clip(np.dot(centre[o] - a[s], d) / max(float(np.dot(d, d)), 1e-300), 0.0, 1.0)
+        bound = max(np.linalg.norm(centre[s] - centre[o]) - half[s] - half[o],
+                    np.linalg.norm(centre[o] - a[s] - t * d) - half[o])
+        out[(s, o)] = float(bound - src.fitted[o] - ctrl._link_r[s] - ctrl._region)
+    return out
 
 
 def _state(robot: Robot, rng) -> tuple[np.ndarray, Target, Obstacles, np.ndarray]:
@@ -91,7 +92,8 @@ def test_the_skipped_and_lazily_directed_pairs_change_no_field(name, variant):
         assert fast.last_engaged == plain.last_engaged
         assert_same_step(a, b, fast.params.dt, fast.params.law == "paper",
                          functools.partial(reference_floor, plain, q, target, obstacles, last))
-        skipped, kept, near = _sphere_bound_skips(fast, q)
+        slack = np.array(list(_bound_slack(fast, q).values()))
+        skipped, kept, near = int((slack >= 0.0).sum()), int((slack < 0.0).sum()), int((abs(slack) < 0.005).sum())
         plain._last = last.copy()
         extra = [c for c in plain._extra_contacts(robot.kinematics(q)) if c.obstacle <= environment.SELF]
         seen["skipped"] += skipped
@@ -104,16 +106,6 @@ def test_the_skipped_and_lazily_directed_pairs_change_no_field(name, variant):
     # the states exercise every branch: pairs skipped, kept, near the bound, candidates engaged and not, and
     # a self pair as the law's engaged one
     assert min(seen.values()) >= 3, seen
-
-
-def _sphere_slack(ctrl: Controller, q: np.ndarray) -> dict[tuple[int, int], float]:
-    """Per self pair (s, o) at q: the bounding spheres' lower bound on d_o less the region, in [m] (>= 0: skipped)."""
-    src = next(s for s in ctrl._sources if isinstance(s, environment.SelfPairs))
-    pts = ctrl.robot.kinematics(q).points
-    a, b = pts[ctrl._seg_a], pts[ctrl._seg_b]
-    centre, half = 0.5 * (a + b), 0.5 * np.linalg.norm(b - a, axis=1)
-    return {(s, o): float(np.linalg.norm(centre[s] - centre[o]) - half[s] - half[o] - src.fitted[o]
-                          - ctrl._link_r[s] - ctrl._region) for s, o in src.pairs}
 
 
 @pytest.mark.usefixtures("kernel_built")
@@ -140,7 +132,7 @@ def test_the_kernel_lists_the_reference_candidates(name, r_sup):
         assert [(c.segment, c.code) for c in ref] == [(s, code) for s, code, _, _ in got]
         np.testing.assert_allclose([d for _, _, d, _ in got], [c.distance for c in ref], rtol=0, atol=1e-12)
         np.testing.assert_allclose([x for _, _, _, x in got], [c.x for c in ref], rtol=0, atol=1e-9)
-        slack = _sphere_slack(ctrl, q)
+        slack = _bound_slack(ctrl, q)
         listed = {(s, environment.SELF - code) for s, code, _, _ in got if code <= environment.SELF}
         at_risk += sum(-0.01 < slack[p] < 0.0 for p in listed)
         just_skipped += sum(0.0 <= v < 0.01 for v in slack.values())

@@ -1598,13 +1598,25 @@ static int floor_candidates(const Step *st, double below, Candidate *out)
     return n;
 }
 
+/* Whether segment s is at least L + half(o) from segment o's middle (squared, no root): every point of o is
+ * within half(o) of its middle, so the two axes are then at least L apart (self_candidates). */
+SCAN_INLINE int far_from_middle(const Segments *sg, int s, int o, double L)
+{
+    const double *p = sg->centre[o], R = L + sg->half[o];
+    double dp0 = p[0] - sg->a[s][0], dp1 = p[1] - sg->a[s][1], dp2 = p[2] - sg->a[s][2];
+    double t = (sg->dl[s][0] * dp0 + sg->dl[s][1] * dp1 + sg->dl[s][2] * dp2) * sg->inv[s];
+    t = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
+    double f0 = dp0 - t * sg->dl[s][0], f1 = dp1 - t * sg->dl[s][1], f2 = dp2 - t * sg->dl[s][2];
+    return f0 * f0 + f1 * f1 + f2 * f2 >= R * R;
+}
+
 /* environment.SelfPairs.candidates: for every listed (distal s, proximal o) pair, the segments' closest
  * points (segment_segment), d_o = |P_r - P| - r_fitted(o) - r_link(s), the normal from P towards P_r
  * (zero when they meet), P_o on o's fitted capsule; those with d_o < below. Returns their number.
- * A pair whose segments' bounding spheres (far_apart) are at least below + r_fitted(o) + r_link(s) +
- * SELF_CULL_SLACK apart is skipped unmeasured: its axes are at least that far apart, so its d_o is at
- * least below + SELF_CULL_SLACK, and the exact test (d_o < below) would leave it out too (the slack is far
- * above the rounding of d_o, ~1e-16 m). */
+ * A pair is skipped unmeasured when a bound shows its axes at least L = below + r_fitted(o) + r_link(s) +
+ * SELF_CULL_SLACK apart: the segments' bounding spheres (far_apart), or segment s's distance from o's middle
+ * less o's half length (far_from_middle). Its d_o is then at least below + SELF_CULL_SLACK, and the exact test
+ * (d_o < below) would leave it out too (the slack is far above the rounding of d_o, ~1e-16 m). */
 static int self_candidates(const Step *st, double below, Candidate *out)
 {
     const Segments *sg = &st->sg;
@@ -1614,7 +1626,8 @@ static int self_candidates(const Step *st, double below, Candidate *out)
         const int s = (int)st->ch->pairs[2 * k], o = (int)st->ch->pairs[2 * k + 1];
         double x, y, p2[3], g[3];
         Candidate *c = out + n;
-        if (far_apart(sg, s, sg->centre[o], sg->half[o], below + fitted_of[2 * o] + st->link_r[s] + SELF_CULL_SLACK))
+        const double L = below + fitted_of[2 * o] + st->link_r[s] + SELF_CULL_SLACK;
+        if (far_apart(sg, s, sg->centre[o], sg->half[o], L) || far_from_middle(sg, s, o, L))
             continue;
         segment_segment(sg->a[s], sg->dl[s], sg->len2[s], sg->a[o], st->k.P[(int)st->ch->segments[3 * o + 1]], &x, &y);
         for (int i = 0; i < 3; i++) {

@@ -397,7 +397,7 @@ class Controller:
         #: What the law's closest engaged pair was at the last step: ``"floor"``, ``"self:<segment>"``,
         #: ``"obstacle <k>"``, or ``None`` when nothing engaged it (the result's ``engaged`` slot).
         self.last_engaged: str | None = None
-        self._engaged_names: dict[int, str] = {}  # describe() of the codes seen (_engaged_name)
+        self._engaged_names: dict[float, str] = {}  # describe() of the codes seen (_engaged_name)
         self._prm = np.array([np.nan if getattr(p, name) is None else getattr(p, name) for name in layout.PARAMS]
                              + [0.0] * len(layout.STEP_PARAMS), dtype=float)  # floor_height None: NaN; data_age
         self._qdd_max = np.ascontiguousarray(limits.resolve(p.qdd_max, self.robot.acceleration_limit, self.nv,
@@ -522,15 +522,16 @@ class Controller:
             bx = obstacles.boxes
             boxes = _NO_BOXES if bx is None else (bx.centres, bx.rotations, bx.half_extents, bx.velocities,
                                                    bx.angular_velocities)
+            b_c, b_R, b_h, b_v, b_w = boxes  # (passed one by one: a call without * unpacking is faster)
             cloud = obstacles.index
-            index = _NO_INDEX if cloud is None else (cloud.blocks, cloud.order)  # (clouds.CloudIndex)
+            blocks, order = _NO_INDEX if cloud is None else (cloud.blocks, cloud.order)  # (clouds.CloudIndex)
             pos, vel = obstacles.positions, obstacles.velocities
             ends, end_vel = obstacles.ends, obstacles.end_velocities  # (obstacles.b, .vb without the properties)
             try:
                 out = self._kernel_step(self._plan, self._prm, q, target.position, target.rotation,
                                         target.linear_velocity, target.angular_velocity, pos,
                                         pos if ends is None else ends, vel, vel if end_vel is None else end_vel,
-                                        obstacles.radii, *boxes, *index, person, self._last)
+                                        obstacles.radii, b_c, b_R, b_h, b_v, b_w, blocks, order, person, self._last)
             except TypeError:  # not float64 / not contiguous / wrong size: convert, validate, retry
                 args = _as_kernel_args((q, target.position, target.rotation, target.linear_velocity,
                                         target.angular_velocity, obstacles.positions, obstacles.velocities,
@@ -547,7 +548,7 @@ class Controller:
                         and fault == STOP_NONE):
                     self._step_numpy(q, target, obstacles, out)
         else:
-            out = _empty(OUT_SIZE)
+            out = np.zeros(OUT_SIZE)  # (the stop field stays 0 unless a fault sets it, as the kernel's)
             q = _as_kernel_args((q, target.position, target.rotation, target.linear_velocity,
                                  target.angular_velocity, obstacles.positions, obstacles.velocities,
                                  obstacles.radii), self.nv)[0]
@@ -562,22 +563,25 @@ class Controller:
             out[OUT_QD:OUT_QD + layout.NJ_MAX] = 0.0
             out[OUT_SATURATED] = out[OUT_LIMITED] = out[OUT_JOINT_LIMITED] = 0.0
             out[OUT_SPEED_SCALE] = 0.0  # the task's reference waits
-        out[OUT_STOP] = fault
+            out[OUT_STOP] = fault  # (0 otherwise: both backends write it so)
         code = out.item(OUT_ENGAGED)
-        self.last_engaged = None if code == -1.0 else self._engaged_name(int(code))
+        if code == -1.0:
+            self.last_engaged = None
+        else:
+            name = self._engaged_names.get(code)
+            self.last_engaged = name if name is not None else self._engaged_name(code)
         self._last = out
         elapsed = _perf_counter() - t0
         out[OUT_CYCLE_TIME] = elapsed
         out[OUT_OVERRUN] = elapsed > self.params.dt
         return StepResult(out, self.nv)
 
-    def _engaged_name(self, code: int) -> str:
-        """:func:`environment.describe` of a ``Contact.obstacle`` code, remembered (the step reports it every cycle)."""
-        name = self._engaged_names.get(code)
-        if name is None:
-            if len(self._engaged_names) >= _ENGAGED_NAMES_MAX:
-                self._engaged_names.clear()
-            name = self._engaged_names[code] = environment.describe(code, self._segment_names)
+    def _engaged_name(self, code: float) -> str:
+        """:func:`environment.describe` of a ``Contact.obstacle`` code (the result's float), remembered in
+        ``_engaged_names`` (the step reports it every cycle)."""
+        if len(self._engaged_names) >= _ENGAGED_NAMES_MAX:
+            self._engaged_names.clear()
+        name = self._engaged_names[code] = environment.describe(int(code), self._segment_names)
         return name
 
     def _person_flags(self, obstacles: Obstacles) -> np.ndarray:
