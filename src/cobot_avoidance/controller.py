@@ -500,7 +500,7 @@ class Controller:
         cannot end a stop of stamped data). A non-finite command (non-finite q or target) is also
         replaced by zero and reported as a stop, for that step only.
         """
-        t0 = _perf_counter()
+        t0 = time.perf_counter()
         if not isinstance(obstacles, Obstacles) or not isinstance(target, Target):
             bad = "obstacles" if not isinstance(obstacles, Obstacles) else "target"
             raise InputError(bad, f"must be {'an Obstacles' if bad == 'obstacles' else 'a Target'}, got "
@@ -571,7 +571,7 @@ class Controller:
             name = self._engaged_names.get(code)
             self.last_engaged = name if name is not None else self._engaged_name(code)
         self._last = out
-        elapsed = _perf_counter() - t0
+        elapsed = time.perf_counter() - t0
         out[OUT_CYCLE_TIME] = elapsed
         out[OUT_OVERRUN] = elapsed > self.params.dt
         return StepResult(out, self.nv)
@@ -941,7 +941,6 @@ def _as_kernel_args(args, nv: int):
     return converted
 
 
-_perf_counter = time.perf_counter
 _empty = np.empty
 _ndarray = np.ndarray
 _INF = float("inf")
