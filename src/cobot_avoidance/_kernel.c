@@ -1551,8 +1551,8 @@ static void contact_direction(const Step *st, Contact *c)
  * -------------------------------------------------------------------------------------------- */
 
 #define EXTRA_MAX (NS_MAX + SELF_PAIRS_MAX)
-/* How much further than the region a self pair's bounding spheres must be for it to be skipped unmeasured, in
- * [m] (self_candidates): the bound is exact, the slack only covers its rounding. */
+/* How much further than the region a self pair's lower bounds must put its axes for it to be skipped
+ * unmeasured, in [m] (self_candidates): the bounds are exact, the slack only covers their rounding. */
 #define SELF_CULL_SLACK 1e-9
 
 /* One pair of a source (environment.Candidate). */

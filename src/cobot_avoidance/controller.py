@@ -941,7 +941,6 @@ def _as_kernel_args(args, nv: int):
     return converted
 
 
-_empty = np.empty
 _ndarray = np.ndarray
 _INF = float("inf")
 _ENGAGED_NAMES_MAX = 4096  # _engaged_name's memory: cleared when full (a cloud's capsules are many)
