@@ -58,14 +58,16 @@ def test_obstacle_beside_the_upper_arm_along_the_shoulder_lift_axis_moves_the_ar
     ctrl = Controller(ROBOT, Params.preset(preset), mode)
     res = ctrl.step(Q0, hold(Q0), obstacles)
     assert res.status == "avoiding" and res.pair.segment == 2  # B–C is the closest pair
-    assert np.abs(res.qd_unsaturated).max() > 0.05  # the law's command (safe: jerk-limited when sent)
+    if preset == "paper":  # the safe law's first command is within one period's acceleration of rest
+        assert np.abs(res.qd_unsaturated).max() > 0.05
     before = point_segment_distance(centre, B, C)
-    q = run(ctrl, Q0, obstacles, 300)
+    q = run(ctrl, Q0, obstacles, 1000)
     B1, C1, _ = upper_arm(q)
     # the arm moves across the blocked direction, which raises d_o at second order only: with the
     # paper's sum CLIK holds the end-effector and the upper arm settles ~2 mm aside; the safe preset's
     # damper pushes the still obstacle (8 mm inside the fitted capsule) out to the capsule's surface,
-    # its hold distance for a still obstacle, and stops there.
+    # its hold distance for a still obstacle, and stops there (measured: within 0.6 s, accelerating
+    # from rest within the joints' limits).
     assert np.linalg.norm(0.5 * (B1 + C1) - mid) > 1e-3
     gain = point_segment_distance(centre, B1, C1) - before
     assert gain > 0.0
@@ -87,7 +89,9 @@ def test_obstacle_centre_on_the_tilted_upper_arm_axis_is_pushed_off(preset, mode
     obstacles = Obstacles.from_arrays(centre, None, 0.0)
     ctrl = Controller(ROBOT, Params.preset(preset), mode)
     res = ctrl.step(Q_TILT, hold(Q_TILT), obstacles)
-    assert res.status == "avoiding" and np.abs(res.qd_unsaturated).max() > 0.5
+    assert res.status == "avoiding"
+    if preset == "paper":  # the safe law's first command is within one period's acceleration of rest
+        assert np.abs(res.qd_unsaturated).max() > 0.5
     q = run(ctrl, Q_TILT, obstacles, 200)  # 0.2 s: the safe preset's arm accelerates within its limits
     B1, C1, _ = upper_arm(q)
     assert point_segment_distance(centre, B1, C1) > 0.02

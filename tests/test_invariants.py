@@ -273,7 +273,15 @@ def test_obstacle_centre_exactly_on_the_axis_is_pushed_off(preset, mode, q0):
     mid = 0.5 * (kin.points[4] + kin.points[5])  # forearm C1-D
     ctrl = Controller(ROBOT, Params.preset(preset), mode)
     pose = ROBOT.ee_pose(q0)
-    res = ctrl.step(q0, Target.hold(pose.translation, pose.rotation), Obstacles.from_arrays(mid, None, 0.0))
-    # the law's command (the safe preset's jerk limit makes the first sent command small)
-    assert res.status == "avoiding" and np.isfinite(res.qd).all() and np.abs(res.qd_unsaturated).max() > 0.1
+    target, obstacle = Target.hold(pose.translation, pose.rotation), Obstacles.from_arrays(mid, None, 0.0)
+    res = ctrl.step(q0, target, obstacle)
+    assert res.status == "avoiding" and np.isfinite(res.qd).all()
     assert np.linalg.norm(res.pair.direction) == pytest.approx(1.0)
+    # pushed off within 50 ms: the forearm's axis (by the oracle's projection) moves away from the centre
+    # (the safe law's first command is within one period's acceleration of rest, so look a little later)
+    q = q0.copy()
+    for _ in range(50):
+        q = q + ctrl.step(q, target, obstacle).qd * ctrl.params.dt
+    kin1 = ROBOT.kinematics(q)
+    foot, _ = closest_on_segment(kin1.points[4], kin1.points[5], mid)
+    assert np.linalg.norm(foot - mid) > 1e-3

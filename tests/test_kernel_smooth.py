@@ -451,14 +451,13 @@ def test_the_limits_stage_reaches_a_constant_target_in_the_minimum_time_within_t
 
 def test_a_safe_fixed_pose_run_is_the_same_on_both_backends(monkeypatch):
     """simulate(fixed-pose, safe preset, mode II) through the kernel and through numpy: the same
-    trajectory, step by step, to 1e-9 (measured: |Δq| 3e-14 rad, |Δq̇| 1.2e-12 rad/s at most). The speed
-    limit is lowered to 2 rad/s so that the run engages the law's bounds (at the preset's 3.14 rad/s
-    the projected Newton solve stays inside them on this scene)."""
+    trajectory, step by step, to 1e-9. The speed limit is lowered to 1.5 rad/s so that the run engages
+    the law's speed bounds as well as its acceleration reach (at 2 rad/s it peaks at 1.83 rad/s)."""
     import cobot_avoidance.simulate as simulate_module
     from cobot_avoidance.scenarios import load_scenario
 
     scenario = load_scenario("fixed-pose", preset="safe")
-    scenario = dataclasses.replace(scenario, params=dataclasses.replace(scenario.params, qd_max=2.0, **NO_ENVIRONMENT))
+    scenario = dataclasses.replace(scenario, params=dataclasses.replace(scenario.params, qd_max=1.5, **NO_ENVIRONMENT))
     runs = {}
     for backend in ("kernel", "numpy"):
         monkeypatch.setattr(simulate_module, "Controller", functools.partial(Controller, backend=backend))

@@ -237,8 +237,15 @@ def test_a_capsule_through_a_link_has_a_negative_distance_and_is_pushed_off():
     bar = Obstacles.capsules((mid + [0.0, 0.0, -0.3])[None], (mid + [0.0, 0.0, 0.3])[None], 0.02)
     for preset in ("paper", "safe"):
         ctrl = Controller(ROBOT, Params.preset(preset), "I")
-        res = ctrl.step(Q0, hold(Q0), bar)  # the law's command (the safe preset's jerk limit holds back the first)
-        assert res.pair.distance < 0.0 and res.status == "avoiding" and np.abs(res.qd_unsaturated).max() > 0.1
+        res = ctrl.step(Q0, hold(Q0), bar)
+        assert res.pair.distance < 0.0 and res.status == "avoiding"
+        q = Q0.copy()  # pushed off within 50 ms (the safe law accelerates from rest within its limits)
+        for _ in range(50):
+            q = q + ctrl.step(q, hold(Q0), bar).qd * ctrl.params.dt
+        kin1 = ROBOT.kinematics(q)
+        d = segment_segment_distances(kin1.points[4][None], kin1.points[5][None], (mid + [0.0, 0.0, -0.3])[None],
+                                      (mid + [0.0, 0.0, 0.3])[None])
+        assert float(np.ravel(d[0])[0]) > 1e-3, preset  # the forearm's axis has left the bar's
 
 
 def test_a_box_under_the_wrist_pushes_it_up():

@@ -2346,20 +2346,25 @@ static void newton_step(const Stacked *S, const double *x, int n, const int *hel
     least_squares(S, neg, held, n, step);
 }
 
-static double clip(double v, double qd_max) { return v < -qd_max ? -qd_max : (v > qd_max ? qd_max : v); }
+/* The box lo <= q-dot <= hi of weighted_solve, per joint, in rad/s. */
+typedef struct {
+    double lo[NJ_MAX], hi[NJ_MAX];
+} Box;
 
-/* laws.feasible_fraction: the largest t in [0, 1] with |x + t step| <= qd_max, and in *block the joint
+static double clip(double v, const Box *B, int j) { return v < B->lo[j] ? B->lo[j] : (v > B->hi[j] ? B->hi[j] : v); }
+
+/* laws.feasible_fraction: the largest t in [0, 1] with lo <= x + t step <= hi, and in *block the joint
  * whose bound stops it (-1: none); the first in index order among equals. */
-static double feasible_fraction(const double *x, const double *step, int n, double qd_max, int *block)
+static double feasible_fraction(const double *x, const double *step, int n, const Box *B, int *block)
 {
     double t = 1.0;
     *block = -1;
     for (int j = 0; j < n; j++) {
         double r;
-        if (step[j] > 0.0 && x[j] + step[j] > qd_max)
-            r = (qd_max - x[j]) / step[j];
-        else if (step[j] < 0.0 && x[j] + step[j] < -qd_max)
-            r = (-qd_max - x[j]) / step[j];
+        if (step[j] > 0.0 && x[j] + step[j] > B->hi[j])
+            r = (B->hi[j] - x[j]) / step[j];
+        else if (step[j] < 0.0 && x[j] + step[j] < B->lo[j])
+            r = (B->lo[j] - x[j]) / step[j];
         else
             continue;
         if (r < t) {
@@ -2371,14 +2376,14 @@ static double feasible_fraction(const double *x, const double *step, int n, doub
 }
 
 /* laws.release: the held joint whose gradient points most into the box (-1: none, x is the minimiser). */
-static int release(const int *held, const double *x, const double *grad, int n, double qd_max)
+static int release(const int *held, const double *x, const double *grad, int n, const Box *B)
 {
     double best = 0.0;
     int joint = -1;
     for (int j = 0; j < n; j++) {
         if (!held[j])
             continue;
-        double inward = x[j] <= -qd_max ? -grad[j] : grad[j];
+        double inward = x[j] <= B->lo[j] ? -grad[j] : grad[j];
         if (inward > best) {
             best = inward;
             joint = j;
@@ -2390,13 +2395,13 @@ static int release(const int *held, const double *x, const double *grad, int n, 
 /* laws.line_search: Armijo backtracking along x + t step, t = t_max, t_max/2, ... >= MIN_STEP (clipped
  * for rounding); the first trial with f <= f(x) + ARMIJO t grad_f . step replaces x, *f and *t. Returns 0
  * if none does. */
-static int line_search(const Rows *R, const double *J, int n, const double *rhs, double lam2, double qd_max,
+static int line_search(const Rows *R, const double *J, int n, const double *rhs, double lam2, const Box *B,
                        const double *step, const double *grad, double t_max, double *x, double *f, double *t_out)
 {
     double trial[NJ_MAX], slope = 2.0 * dot_n(grad, step, n);
     for (double t = t_max; t >= MIN_STEP; t *= 0.5) {
         for (int j = 0; j < n; j++)
-            trial[j] = clip(x[j] + t * step[j], qd_max);
+            trial[j] = clip(x[j] + t * step[j], B, j);
         double f_trial = objective(R, J, n, rhs, lam2, trial);
         if (f_trial <= *f + ARMIJO * t * slope) {
             memcpy(x, trial, sizeof(double) * (size_t)n);
@@ -2409,7 +2414,7 @@ static int line_search(const Rows *R, const double *J, int n, const double *rhs,
 }
 
 /* One iteration of weighted_solve's active-set loop on (qd, held, f); returns 0 when the solve is done. */
-static int solve_iteration(const Rows *R, const double *J, int n, const double *rhs, double lam2, double qd_max,
+static int solve_iteration(const Rows *R, const double *J, int n, const double *rhs, double lam2, const Box *B,
                            double *qd, int *held, double *f)
 {
     Stacked S;
@@ -2421,17 +2426,17 @@ static int solve_iteration(const Rows *R, const double *J, int n, const double *
     for (int j = 0; j < n; j++)
         top = fabs(step[j]) > top ? fabs(step[j]) : top;
     if (top <= NEWTON_TOL) { /* the free joints are optimal: free the held joint the gradient pulls in */
-        int joint = release(held, qd, grad, n, qd_max);
+        int joint = release(held, qd, grad, n, B);
         if (joint < 0)
             return 0;
         held[joint] = 0;
         return 1;
     }
-    double t_max = feasible_fraction(qd, step, n, qd_max, &block);
-    if (!line_search(R, J, n, rhs, lam2, qd_max, step, grad, t_max, qd, f, &t))
+    double t_max = feasible_fraction(qd, step, n, B, &block);
+    if (!line_search(R, J, n, rhs, lam2, B, step, grad, t_max, qd, f, &t))
         return 0;
     if (block >= 0 && t == t_max) { /* the bound of `block` stopped the step: hold it there */
-        qd[block] = step[block] > 0.0 ? qd_max : -qd_max;
+        qd[block] = step[block] > 0.0 ? B->hi[block] : B->lo[block];
         held[block] = 1;
         *f = objective(R, J, n, rhs, lam2, qd);
     }
@@ -2439,13 +2444,13 @@ static int solve_iteration(const Rows *R, const double *J, int n, const double *
 }
 
 /*
- * laws.weighted_solve with the bounds |q-dot_j| <= qd_max: the minimiser of
+ * laws.weighted_solve with the bounds lo <= q-dot <= hi: the minimiser of
  *   f = sum_eq w (A q - b)^2 + sum_one-sided w max(0, b - A q)^2 + ||J q - rhs||^2 + lam2 ||q||^2
  * by an active-set method on the joint bounds with Newton steps (solve_iteration), from the equalities'
  * and the task's minimiser clipped into the box, its clipped joints held. Writes q-dot; returns whether a
  * bound is active.
  */
-static int weighted_solve(const Rows *R, const double *J, int n, const double *rhs, double lam2, double qd_max,
+static int weighted_solve(const Rows *R, const double *J, int n, const double *rhs, double lam2, const Box *B,
                           double *qd)
 {
     Stacked S;
@@ -2456,14 +2461,14 @@ static int weighted_solve(const Rows *R, const double *J, int n, const double *r
     stacked_system(R, active, J, n, rhs, lam2, &S);
     least_squares(&S, S.y, none, n, qd);
     for (int j = 0; j < n; j++) {
-        qd[j] = clip(qd[j], qd_max);
-        held[j] = qd[j] <= -qd_max || qd[j] >= qd_max;
+        qd[j] = clip(qd[j], B, j);
+        held[j] = qd[j] <= B->lo[j] || qd[j] >= B->hi[j];
     }
     f = objective(R, J, n, rhs, lam2, qd);
-    for (int it = 0; it < NEWTON_ITERATIONS && solve_iteration(R, J, n, rhs, lam2, qd_max, qd, held, &f); it++)
+    for (int it = 0; it < NEWTON_ITERATIONS && solve_iteration(R, J, n, rhs, lam2, B, qd, held, &f); it++)
         ;
     for (int j = 0; j < n; j++)
-        any |= qd[j] <= -qd_max || qd[j] >= qd_max;
+        any |= qd[j] <= B->lo[j] || qd[j] >= B->hi[j];
     return any;
 }
 
@@ -2609,6 +2614,24 @@ static double paper_law(const Step *st, const Contact *c, double *qd)
     return c->activation;
 }
 
+/* controller._reach: the box of the law's solve. With pairs engaged and acceleration limits, the joint
+ * velocities reachable from the previous command within one period, last_qd +- qdd_max dt, within the
+ * speed limit; else the speed limit +-qd_max alone. */
+static void reach(const Step *st, int engaged, Box *B)
+{
+    const double cap = st->prm->qd_max, dt = st->prm->dt;
+    for (int j = 0; j < st->ch->nj; j++) {
+        double lo = -cap, hi = cap;
+        if (engaged && st->limits) {
+            double v = st->last_qd[j], a = st->qdd_max[j] * dt; /* inf without a limit: the speed limit */
+            lo = v - a < -cap ? -cap : (v - a > cap ? cap : v - a);
+            hi = v + a > cap ? cap : (v + a < -cap ? -cap : v + a);
+        }
+        B->lo[j] = lo;
+        B->hi[j] = hi;
+    }
+}
+
 /* laws.SmoothLaw on the pairs closest_pair collected: CLIK alone while nothing is engaged and it is
  * within the speed limit; else the weighted solve of smooth_rows. Returns the largest a_v of the rows;
  * *bounded: a bound is active. */
@@ -2629,7 +2652,11 @@ static double smooth_law(const Step *st, Strongest *h, double *qd, int *bounded)
         contact_direction(st, engaged[i]);
     }
     double top = smooth_rows(st, engaged, ne, &R);
-    *bounded = weighted_solve(&R, st->k.J, nj, st->task.xdot, st->task.lam2, st->prm->qd_max, qd);
+    Box B;
+    reach(st, ne > 0, &B);
+    weighted_solve(&R, st->k.J, nj, st->task.xdot, st->task.lam2, &B, qd);
+    for (int j = 0; j < nj; j++) /* the law's saturation: a joint at its speed limit */
+        *bounded |= qd[j] <= -st->prm->qd_max || qd[j] >= st->prm->qd_max;
     return top;
 }
 

@@ -657,11 +657,12 @@ class Controller:
         law_closest = min([closest, *extra] if closest is not None else extra, key=lambda c: c.distance,
                           default=None)
         bounds = (-p.qd_max * _ONES[:self.nv], p.qd_max * _ONES[:self.nv]) if self.law.bounded else None
+        reach = self._reach(bounds)
         law_input = laws.LawInput(self.mode.value, kin.ee_jacobian, task.rhs, task.qd, law_closest,
                                   lambda below: self._contacts(kin, obstacles, below, extra),
                                   lambda below: self._pairs(kin, obstacles, below, extra), task.damping, p.v_rep,
                                   p.r_min, self._region, p.eps, p.lambda_max, bounds, self._qdd_max, p.k_e, p.v_inf,
-                                  p.v_sup, self._delay)
+                                  p.v_sup, self._delay, reach)
         result = self.law.command(law_input)                            # law
         self.last_repulsion = result.repulsion
         qd = result.qd
@@ -722,6 +723,15 @@ class Controller:
             return separation.NO_MONITOR
         return separation.monitor(np.array(dist), np.array(approach), np.array(people, dtype=bool),
                                   np.array(rows), pairs, qd, stop, reaction, p.ssm_margin)
+
+    def _reach(self, bounds: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray] | None:
+        """The joint velocities [rad/s] reachable from the previous command within one period under the
+        acceleration limits, q̇_prev ± q̈_max·dt, within the speed ``bounds`` (``None`` without limits)."""
+        if bounds is None or not self._limits_on:
+            return None
+        step = self._qdd_max * self.params.dt
+        v = self.last_qd
+        return np.clip(v - step, *bounds), np.clip(v + step, *bounds)
 
     def _limit(self, target: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
         """The last stage: the jerk-limited tracking of the law's command (:func:`limits.track`) from

@@ -133,8 +133,12 @@ class LawInput:
             nearer than that (computed only for laws that ask).
         damping: λ² of the end-effector Jacobian's inversion (eq. 4).
         v_rep, r_min, eps, lambda_max: The parameters of eqs. (4), (11), (13).
-        bounds: (lo, hi) joint velocities reachable this period within the speed and acceleration
-            limits, in [rad/s], for a law that honours them (``bounded = True``); ``None``: none.
+        bounds: (lo, hi) the joint speed limits ±q̇_max, in [rad/s], for a law that honours them
+            (``bounded = True``); ``None``: none.
+        reach: (lo, hi) the joint velocities reachable from the previous command within one period
+            under the acceleration limits, q̇_prev ± q̈_max·dt, within ``bounds``, in [rad/s] (``None``:
+            no acceleration limits). A law that chooses within it decides the acceleration itself,
+            rather than leaving it to the last stage's per-joint tracking.
         qdd_max: The joints' acceleration limits, in [rad/s²] (``inf``: none), for feedback terms
             shaped to what the joints can brake (:func:`limits.shaped_gain`).
         delay: How long those terms plan to coast before their braking acts, in [s]
@@ -161,6 +165,7 @@ class LawInput:
     v_inf: float = 0.1
     v_sup: float = 0.5
     delay: float = 0.0
+    reach: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)
@@ -616,7 +621,9 @@ class SmoothLaw(Law):
         if not engaged and (lo is None or np.all((inp.qd_task >= lo) & (inp.qd_task <= hi))):
             return LawOutput(inp.qd_task, 0.0, np.zeros_like(inp.qd_task))  # CLIK alone, within the limits
         A, b, w, one_sided = smooth_rows(inp, engaged)
-        qd, qd_rep, bounded = weighted_solve(A, b, w, one_sided, inp.J, inp.task_rhs, inp.damping, lo, hi)
+        box = inp.reach if engaged and inp.reach is not None else (lo, hi)
+        qd, qd_rep, _ = weighted_solve(A, b, w, one_sided, inp.J, inp.task_rhs, inp.damping, *box)
+        bounded = lo is not None and bool(np.any((qd <= lo) | (qd >= hi)))  # at the speed limit
         return LawOutput(qd, max((k.activation for k in engaged), default=0.0), qd_rep, bounded)
 
 
