@@ -1978,11 +1978,12 @@ static double hold_distance(double speed, const Prm *p)
 }
 
 /* laws._gap: the approach speed of the obstacle's closest point towards P_r [m/s], and d - d_hold [m]
- * (d_hold: Contact.hold where given, r_min for the floor and self pairs). */
-static double gap(const Contact *c, const Prm *p, double *approach)
+ * (d_hold: Contact.hold where given, r_min for the floor and self pairs, times `yield` for those:
+ * laws.yielded). */
+static double gap(const Contact *c, const Prm *p, double yield, double *approach)
 {
     *approach = dot3(c->direction, c->velocity);
-    return c->distance - (c->hold >= 0.0 ? c->hold : hold_distance(sqrt(dot3(c->velocity, c->velocity)), p));
+    return c->distance - (c->hold >= 0.0 ? yield * c->hold : hold_distance(sqrt(dot3(c->velocity, c->velocity)), p));
 }
 
 /* laws._braking: the acceleration the joints can plan to brake with along `row` (inf without limits). */
@@ -1993,17 +1994,17 @@ static double braking(const Step *st, const double *row)
 
 /* laws.row_target: the least normal speed of the contact's repulsion row `row`, in [m/s]: the approach
  * speed less k_e (d - d_hold), a velocity damper with the CLIK gain, shaped so the joints can brake it. */
-static double row_target(const Step *st, const Contact *c, const double *row)
+static double row_target(const Step *st, const Contact *c, const double *row, double yield)
 {
-    double approach, g = gap(c, st->prm, &approach);
+    double approach, g = gap(c, st->prm, yield, &approach);
     double sg = g > 0.0 ? 1.0 : (g < 0.0 ? -1.0 : 0.0);
     return approach - sg * shaped_gain(fabs(g), st->prm->k_e, braking(st, row), st->delay);
 }
 
 /* laws.escape_target: the least speed along a blocked contact's escape row `row`, in [m/s]. */
-static double escape_target(const Step *st, const Contact *c, const double *row)
+static double escape_target(const Step *st, const Contact *c, const double *row, double yield)
 {
-    double approach, g = gap(c, st->prm, &approach);
+    double approach, g = gap(c, st->prm, yield, &approach);
     if (g >= 0.0)
         return 0.0;
     return c->escape_weight * shaped_gain(-g, st->prm->k_e, braking(st, row), st->delay);
@@ -2020,20 +2021,32 @@ static double *add_row(Rows *R, const double *v, const double *J0p, int nj, doub
     return row;
 }
 
+/* laws.yielded: the factor 1 - a_max of the environment's hold distances, a_max the largest a_v of an
+ * obstacle's pair (obstacle >= 0) among the engaged. */
+static double yielded(Contact *const *engaged, int ne)
+{
+    double a_max = 0.0;
+    for (int i = 0; i < ne; i++)
+        if (engaged[i]->obstacle >= 0 && engaged[i]->activation > a_max)
+            a_max = engaged[i]->activation;
+    return 1.0 - a_max;
+}
+
 /* laws.smooth_rows: each engaged pair's one-sided repulsion row (and its escape row where blocked),
- * weighted W a_v, then the mode's rotation rows (equalities, weight W max a_v). Returns max a_v. */
+ * weighted W a_v, the environment's margins yielding to the obstacles' (yielded), then the mode's
+ * rotation rows (equalities, weight W max a_v). Returns max a_v. */
 static double smooth_rows(const Step *st, Contact *const *engaged, int ne, Rows *R)
 {
     const int nj = st->ch->nj, held = st->mode == 1 ? 0 : (st->mode == 2 ? 2 : 3);
-    double top = 0.0;
+    double top = 0.0, yield = yielded(engaged, ne);
     R->count = 0;
     for (int i = 0; i < ne; i++) {
         const Contact *c = engaged[i];
         double *row = add_row(R, c->direction, c->J0p, nj, PRIORITY_WEIGHT * c->activation, 1);
-        R->b[R->count++] = row_target(st, c, row);
+        R->b[R->count++] = row_target(st, c, row, yield);
         if (c->escape_weight > 0.0) { /* the blocked row's push, across it */
             row = add_row(R, c->escape, c->J0p, nj, PRIORITY_WEIGHT * c->activation * c->escape_weight, 1);
-            R->b[R->count++] = escape_target(st, c, row);
+            R->b[R->count++] = escape_target(st, c, row, yield);
         }
         if (c->activation > top)
             top = c->activation;
@@ -2393,8 +2406,8 @@ static int release(const int *held, const double *x, const double *grad, int n, 
 }
 
 /* laws.line_search: Armijo backtracking along x + t step, t = t_max, t_max/2, ... >= MIN_STEP (clipped
- * for rounding); the first trial with f <= f(x) + ARMIJO t grad_f . step replaces x, *f and *t. Returns 0
- * if none does. */
+ * for rounding); the first trial with f <= f(x) + ARMIJO t grad_f . step and f < f(x) replaces x, *f and
+ * *t. Returns 0 if none does. */
 static int line_search(const Rows *R, const double *J, int n, const double *rhs, double lam2, const Box *B,
                        const double *step, const double *grad, double t_max, double *x, double *f, double *t_out)
 {
@@ -2403,7 +2416,7 @@ static int line_search(const Rows *R, const double *J, int n, const double *rhs,
         for (int j = 0; j < n; j++)
             trial[j] = clip(x[j] + t * step[j], B, j);
         double f_trial = objective(R, J, n, rhs, lam2, trial);
-        if (f_trial <= *f + ARMIJO * t * slope) {
+        if (f_trial <= *f + ARMIJO * t * slope && f_trial < *f) {
             memcpy(x, trial, sizeof(double) * (size_t)n);
             *f = f_trial;
             *t_out = t;
@@ -2419,22 +2432,22 @@ static int solve_iteration(const Rows *R, const double *J, int n, const double *
 {
     Stacked S;
     double step[NJ_MAX], grad[NJ_MAX], top = 0.0, t;
-    int active[ROWS_MAX], block;
+    int active[ROWS_MAX], block = -1;
     active_rows(R, n, qd, active);
     stacked_system(R, active, J, n, rhs, lam2, &S);
     newton_step(&S, qd, n, held, step, grad);
     for (int j = 0; j < n; j++)
         top = fabs(step[j]) > top ? fabs(step[j]) : top;
-    if (top <= NEWTON_TOL) { /* the free joints are optimal: free the held joint the gradient pulls in */
+    double t_max = top > NEWTON_TOL ? feasible_fraction(qd, step, n, B, &block) : 0.0;
+    if (top <= NEWTON_TOL || !line_search(R, J, n, rhs, lam2, B, step, grad, t_max, qd, f, &t)) {
+        /* the free joints are optimal (no step, or none that decreases f): free the held joint the
+         * gradient pulls in */
         int joint = release(held, qd, grad, n, B);
         if (joint < 0)
             return 0;
         held[joint] = 0;
         return 1;
     }
-    double t_max = feasible_fraction(qd, step, n, B, &block);
-    if (!line_search(R, J, n, rhs, lam2, B, step, grad, t_max, qd, f, &t))
-        return 0;
     if (block >= 0 && t == t_max) { /* the bound of `block` stopped the step: hold it there */
         qd[block] = step[block] > 0.0 ? B->hi[block] : B->lo[block];
         held[block] = 1;

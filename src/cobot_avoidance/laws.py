@@ -57,7 +57,7 @@ the repulsion rows, where it cannot change their normal velocities.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import ClassVar
 
 import numpy as np
@@ -423,13 +423,26 @@ def row_target(c: Contact, inp: "LawInput") -> float:
                                                                 inp.delay)
 
 
+def yielded(engaged: Sequence[Contact]) -> list[Contact]:
+    """The engaged contacts with the environment's margins yielding to the obstacles: the hold
+    distance of a floor or self pair (obstacle < 0, held at r_min) scaled by 1 − a_max, a_max the
+    largest activation a_v of an obstacle's pair. With no obstacle near, the arm keeps r_min from the
+    floor and from itself; with a person's limb at r_min of a link (a_v = 1) that link may give way
+    towards the floor or another link down to contact of the capsules (hold 0, which the damper still
+    keeps), instead of the two margins fighting while the limb comes on. Continuous in the state."""
+    a_max = max((c.activation for c in engaged if c.obstacle >= 0), default=0.0)
+    if a_max <= 0.0:
+        return list(engaged)
+    return [replace(c, hold=c.hold * (1.0 - a_max)) if c.obstacle < 0 and c.hold is not None else c for c in engaged]
+
+
 def smooth_rows(inp: LawInput, engaged: Sequence[Contact]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The weighted rows of the smooth law: (A, b, w, one_sided) with rows A (K, n), targets b (K,),
     weights w (K,) and which rows are inequalities A_k q̇ >= b_k: the repulsion row of every engaged
-    pair (and its escape row where its direction is blocked), then the mode's rotation rows
-    (equalities)."""
+    pair (and its escape row where its direction is blocked), the environment's margins yielding to the
+    obstacles' (:func:`yielded`), then the mode's rotation rows (equalities)."""
     rows, targets, weights, ineq = [], [], [], []
-    for c in engaged:
+    for c in yielded(engaged):
         b = row_target(c, inp)
         rows.append(c.direction @ c.J0p)
         targets.append(b)
@@ -528,14 +541,14 @@ def release(held: np.ndarray, x: np.ndarray, grad: np.ndarray, lo: np.ndarray) -
 def line_search(objective, x: np.ndarray, f: float, step: np.ndarray, grad: np.ndarray, t_max: float,
                 lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, float, float] | None:
     """Armijo backtracking along the segment x + t·step, t = t_max, t_max/2, … ≥ MIN_STEP (inside the box:
-    the clip only removes rounding): the first point with f ≤ f(x) + ARMIJO·t·∇f·step, its f and t; None
-    if none decreases f enough."""
+    the clip only removes rounding): the first point with f ≤ f(x) + ARMIJO·t·∇f·step and f < f(x), its f
+    and t; None if none decreases f (enough): to rounding, the free joints are then optimal."""
     t = t_max
     slope = 2.0 * float(grad @ step)
     while t >= MIN_STEP:
         trial = np.clip(x + t * step, lo, hi)
         f_trial = objective(trial)
-        if f_trial <= f + ARMIJO * t * slope:
+        if f_trial <= f + ARMIJO * t * slope and f_trial < f:
             return trial, f_trial, t
         t *= 0.5
     return None
@@ -555,7 +568,9 @@ def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.nd
     free joints with the one-sided rows violated at x counted as equalities (:func:`stacked_system`,
     :func:`newton_step`), as far as the box allows (:func:`feasible_fraction`), with an Armijo line
     search (:func:`line_search`; f decreases at every step, so it cannot cycle); a joint whose bound stops
-    the full step is held there; when the free joints are optimal (step <= NEWTON_TOL) the held joint
+    the full step is held there; when the free joints are optimal (step <= NEWTON_TOL, or no point of the
+    step decreases f: a step above the tolerance that is only rounding, where the rows' weights make M
+    ill-conditioned, must not keep the held joints from being freed) the held joint
     whose gradient points most into the box is freed (:func:`release`), and when there is none x is the
     minimiser. (A projected Newton method, which this replaced, can stall where the projection turns its
     step uphill, and then returned a command far from the minimiser.) The repulsive part, for diagnostics,
@@ -576,16 +591,16 @@ def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.nd
     for _ in range(NEWTON_ITERATIONS):
         M, y = stacked_system(A, b, w, eq | (A @ x < b), J, task_rhs, damping)
         step, grad = newton_step(M, y, x, held)
-        if np.abs(step).max(initial=0.0) <= NEWTON_TOL:
+        found = None
+        if np.abs(step).max(initial=0.0) > NEWTON_TOL:
+            t_max, block = feasible_fraction(x, step, lo, hi)
+            found = line_search(objective, x, f, step, grad, t_max, lo, hi)
+        if found is None:  # the free joints are optimal (no step, or none that decreases f)
             joint = release(held, x, grad, lo)
             if joint < 0:
                 break
             held[joint] = False
             continue
-        t_max, block = feasible_fraction(x, step, lo, hi)
-        found = line_search(objective, x, f, step, grad, t_max, lo, hi)
-        if found is None:
-            break
         x, f, t = found
         if block >= 0 and t == t_max:  # the bound of `block` stopped the step: hold it there
             x[block] = hi[block] if step[block] > 0.0 else lo[block]
