@@ -2030,11 +2030,12 @@ static double hold_distance(double speed, const Prm *p)
 }
 
 /* laws._gap: the approach speed of the obstacle's closest point towards P_r [m/s], and d - d_hold [m]
- * (d_hold: Contact.hold where given, r_min for the floor and self pairs). */
-static double gap(const Contact *c, const Prm *p, double *approach)
+ * (d_hold: Contact.hold where given, r_min for the floor and self pairs, times `yield` for those:
+ * laws.yielded). */
+static double gap(const Contact *c, const Prm *p, double yield, double *approach)
 {
     *approach = dot3(c->direction, c->velocity);
-    return c->distance - (c->hold >= 0.0 ? c->hold : hold_distance(sqrt(dot3(c->velocity, c->velocity)), p));
+    return c->distance - (c->hold >= 0.0 ? yield * c->hold : hold_distance(sqrt(dot3(c->velocity, c->velocity)), p));
 }
 
 /* laws._braking: the acceleration the joints can plan to brake with along `row` (inf without limits). */
@@ -2045,17 +2046,17 @@ static double braking(const Step *st, const double *row)
 
 /* laws.row_target: the least normal speed of the contact's repulsion row `row`, in [m/s]: the approach
  * speed less k_e (d - d_hold), a velocity damper with the CLIK gain, shaped so the joints can brake it. */
-static double row_target(const Step *st, const Contact *c, const double *row)
+static double row_target(const Step *st, const Contact *c, const double *row, double yield)
 {
-    double approach, g = gap(c, st->prm, &approach);
+    double approach, g = gap(c, st->prm, yield, &approach);
     double sg = g > 0.0 ? 1.0 : (g < 0.0 ? -1.0 : 0.0);
     return approach - sg * shaped_gain(fabs(g), st->prm->k_e, braking(st, row), st->delay);
 }
 
 /* laws.escape_target: the least speed along a blocked contact's escape row `row`, in [m/s]. */
-static double escape_target(const Step *st, const Contact *c, const double *row)
+static double escape_target(const Step *st, const Contact *c, const double *row, double yield)
 {
-    double approach, g = gap(c, st->prm, &approach);
+    double approach, g = gap(c, st->prm, yield, &approach);
     if (g >= 0.0)
         return 0.0;
     return c->escape_weight * shaped_gain(-g, st->prm->k_e, braking(st, row), st->delay);
@@ -2072,20 +2073,32 @@ static double *add_row(Rows *R, const double *v, const double *J0p, int nj, doub
     return row;
 }
 
+/* laws.yielded: the factor 1 - a_max of the environment's hold distances, a_max the largest a_v of an
+ * obstacle's pair (obstacle >= 0) among the engaged. */
+static double yielded(Contact *const *engaged, int ne)
+{
+    double a_max = 0.0;
+    for (int i = 0; i < ne; i++)
+        if (engaged[i]->obstacle >= 0 && engaged[i]->activation > a_max)
+            a_max = engaged[i]->activation;
+    return 1.0 - a_max;
+}
+
 /* laws.smooth_rows: each engaged pair's one-sided repulsion row (and its escape row where blocked),
- * weighted W a_v, then the mode's rotation rows (equalities, weight W max a_v). Returns max a_v. */
+ * weighted W a_v, the environment's margins yielding to the obstacles' (yielded), then the mode's
+ * rotation rows (equalities, weight W max a_v). Returns max a_v. */
 static double smooth_rows(const Step *st, Contact *const *engaged, int ne, Rows *R)
 {
     const int nj = st->ch->nj, held = st->mode == 1 ? 0 : (st->mode == 2 ? 2 : 3);
-    double top = 0.0;
+    double top = 0.0, yield = yielded(engaged, ne);
     R->count = 0;
     for (int i = 0; i < ne; i++) {
         const Contact *c = engaged[i];
         double *row = add_row(R, c->direction, c->J0p, nj, PRIORITY_WEIGHT * c->activation, 1);
-        R->b[R->count++] = row_target(st, c, row);
+        R->b[R->count++] = row_target(st, c, row, yield);
         if (c->escape_weight > 0.0) { /* the blocked row's push, across it */
             row = add_row(R, c->escape, c->J0p, nj, PRIORITY_WEIGHT * c->activation * c->escape_weight, 1);
-            R->b[R->count++] = escape_target(st, c, row);
+            R->b[R->count++] = escape_target(st, c, row, yield);
         }
         if (c->activation > top)
             top = c->activation;
@@ -2398,20 +2411,25 @@ static void newton_step(const Stacked *S, const double *x, int n, const int *hel
     least_squares(S, neg, held, n, step);
 }
 
-static double clip(double v, double qd_max) { return v < -qd_max ? -qd_max : (v > qd_max ? qd_max : v); }
+/* The box lo <= q-dot <= hi of weighted_solve, per joint, in rad/s. */
+typedef struct {
+    double lo[NJ_MAX], hi[NJ_MAX];
+} Box;
 
-/* laws.feasible_fraction: the largest t in [0, 1] with |x + t step| <= qd_max, and in *block the joint
+static double clip(double v, const Box *B, int j) { return v < B->lo[j] ? B->lo[j] : (v > B->hi[j] ? B->hi[j] : v); }
+
+/* laws.feasible_fraction: the largest t in [0, 1] with lo <= x + t step <= hi, and in *block the joint
  * whose bound stops it (-1: none); the first in index order among equals. */
-static double feasible_fraction(const double *x, const double *step, int n, double qd_max, int *block)
+static double feasible_fraction(const double *x, const double *step, int n, const Box *B, int *block)
 {
     double t = 1.0;
     *block = -1;
     for (int j = 0; j < n; j++) {
         double r;
-        if (step[j] > 0.0 && x[j] + step[j] > qd_max)
-            r = (qd_max - x[j]) / step[j];
-        else if (step[j] < 0.0 && x[j] + step[j] < -qd_max)
-            r = (-qd_max - x[j]) / step[j];
+        if (step[j] > 0.0 && x[j] + step[j] > B->hi[j])
+            r = (B->hi[j] - x[j]) / step[j];
+        else if (step[j] < 0.0 && x[j] + step[j] < B->lo[j])
+            r = (B->lo[j] - x[j]) / step[j];
         else
             continue;
         if (r < t) {
@@ -2423,14 +2441,14 @@ static double feasible_fraction(const double *x, const double *step, int n, doub
 }
 
 /* laws.release: the held joint whose gradient points most into the box (-1: none, x is the minimiser). */
-static int release(const int *held, const double *x, const double *grad, int n, double qd_max)
+static int release(const int *held, const double *x, const double *grad, int n, const Box *B)
 {
     double best = 0.0;
     int joint = -1;
     for (int j = 0; j < n; j++) {
         if (!held[j])
             continue;
-        double inward = x[j] <= -qd_max ? -grad[j] : grad[j];
+        double inward = x[j] <= B->lo[j] ? -grad[j] : grad[j];
         if (inward > best) {
             best = inward;
             joint = j;
@@ -2440,17 +2458,17 @@ static int release(const int *held, const double *x, const double *grad, int n, 
 }
 
 /* laws.line_search: Armijo backtracking along x + t step, t = t_max, t_max/2, ... >= MIN_STEP (clipped
- * for rounding); the first trial with f <= f(x) + ARMIJO t grad_f . step replaces x, *f and *t. Returns 0
- * if none does. */
-static int line_search(const Rows *R, const double *J, int n, const double *rhs, double lam2, double qd_max,
+ * for rounding); the first trial with f <= f(x) + ARMIJO t grad_f . step and f < f(x) replaces x, *f and
+ * *t. Returns 0 if none does. */
+static int line_search(const Rows *R, const double *J, int n, const double *rhs, double lam2, const Box *B,
                        const double *step, const double *grad, double t_max, double *x, double *f, double *t_out)
 {
     double trial[NJ_MAX], slope = 2.0 * dot_n(grad, step, n);
     for (double t = t_max; t >= MIN_STEP; t *= 0.5) {
         for (int j = 0; j < n; j++)
-            trial[j] = clip(x[j] + t * step[j], qd_max);
+            trial[j] = clip(x[j] + t * step[j], B, j);
         double f_trial = objective(R, J, n, rhs, lam2, trial);
-        if (f_trial <= *f + ARMIJO * t * slope) {
+        if (f_trial <= *f + ARMIJO * t * slope && f_trial < *f) {
             memcpy(x, trial, sizeof(double) * (size_t)n);
             *f = f_trial;
             *t_out = t;
@@ -2461,29 +2479,29 @@ static int line_search(const Rows *R, const double *J, int n, const double *rhs,
 }
 
 /* One iteration of weighted_solve's active-set loop on (qd, held, f); returns 0 when the solve is done. */
-static int solve_iteration(const Rows *R, const double *J, int n, const double *rhs, double lam2, double qd_max,
+static int solve_iteration(const Rows *R, const double *J, int n, const double *rhs, double lam2, const Box *B,
                            double *qd, int *held, double *f)
 {
     Stacked S;
     double step[NJ_MAX], grad[NJ_MAX], top = 0.0, t;
-    int active[ROWS_MAX], block;
+    int active[ROWS_MAX], block = -1;
     active_rows(R, n, qd, active);
     stacked_system(R, active, J, n, rhs, lam2, &S);
     newton_step(&S, qd, n, held, step, grad);
     for (int j = 0; j < n; j++)
         top = fabs(step[j]) > top ? fabs(step[j]) : top;
-    if (top <= NEWTON_TOL) { /* the free joints are optimal: free the held joint the gradient pulls in */
-        int joint = release(held, qd, grad, n, qd_max);
+    double t_max = top > NEWTON_TOL ? feasible_fraction(qd, step, n, B, &block) : 0.0;
+    if (top <= NEWTON_TOL || !line_search(R, J, n, rhs, lam2, B, step, grad, t_max, qd, f, &t)) {
+        /* the free joints are optimal (no step, or none that decreases f): free the held joint the
+         * gradient pulls in */
+        int joint = release(held, qd, grad, n, B);
         if (joint < 0)
             return 0;
         held[joint] = 0;
         return 1;
     }
-    double t_max = feasible_fraction(qd, step, n, qd_max, &block);
-    if (!line_search(R, J, n, rhs, lam2, qd_max, step, grad, t_max, qd, f, &t))
-        return 0;
     if (block >= 0 && t == t_max) { /* the bound of `block` stopped the step: hold it there */
-        qd[block] = step[block] > 0.0 ? qd_max : -qd_max;
+        qd[block] = step[block] > 0.0 ? B->hi[block] : B->lo[block];
         held[block] = 1;
         *f = objective(R, J, n, rhs, lam2, qd);
     }
@@ -2491,13 +2509,13 @@ static int solve_iteration(const Rows *R, const double *J, int n, const double *
 }
 
 /*
- * laws.weighted_solve with the bounds |q-dot_j| <= qd_max: the minimiser of
+ * laws.weighted_solve with the bounds lo <= q-dot <= hi: the minimiser of
  *   f = sum_eq w (A q - b)^2 + sum_one-sided w max(0, b - A q)^2 + ||J q - rhs||^2 + lam2 ||q||^2
  * by an active-set method on the joint bounds with Newton steps (solve_iteration), from the equalities'
  * and the task's minimiser clipped into the box, its clipped joints held. Writes q-dot; returns whether a
  * bound is active.
  */
-static int weighted_solve(const Rows *R, const double *J, int n, const double *rhs, double lam2, double qd_max,
+static int weighted_solve(const Rows *R, const double *J, int n, const double *rhs, double lam2, const Box *B,
                           double *qd)
 {
     Stacked S;
@@ -2508,14 +2526,14 @@ static int weighted_solve(const Rows *R, const double *J, int n, const double *r
     stacked_system(R, active, J, n, rhs, lam2, &S);
     least_squares(&S, S.y, none, n, qd);
     for (int j = 0; j < n; j++) {
-        qd[j] = clip(qd[j], qd_max);
-        held[j] = qd[j] <= -qd_max || qd[j] >= qd_max;
+        qd[j] = clip(qd[j], B, j);
+        held[j] = qd[j] <= B->lo[j] || qd[j] >= B->hi[j];
     }
     f = objective(R, J, n, rhs, lam2, qd);
-    for (int it = 0; it < NEWTON_ITERATIONS && solve_iteration(R, J, n, rhs, lam2, qd_max, qd, held, &f); it++)
+    for (int it = 0; it < NEWTON_ITERATIONS && solve_iteration(R, J, n, rhs, lam2, B, qd, held, &f); it++)
         ;
     for (int j = 0; j < n; j++)
-        any |= qd[j] <= -qd_max || qd[j] >= qd_max;
+        any |= qd[j] <= B->lo[j] || qd[j] >= B->hi[j];
     return any;
 }
 
@@ -2661,6 +2679,24 @@ static double paper_law(const Step *st, const Contact *c, double *qd)
     return c->activation;
 }
 
+/* controller._reach: the box of the law's solve. With pairs engaged and acceleration limits, the joint
+ * velocities reachable from the previous command within one period, last_qd +- qdd_max dt, within the
+ * speed limit; else the speed limit +-qd_max alone. */
+static void reach(const Step *st, int engaged, Box *B)
+{
+    const double cap = st->prm->qd_max, dt = st->prm->dt;
+    for (int j = 0; j < st->ch->nj; j++) {
+        double lo = -cap, hi = cap;
+        if (engaged && st->limits) {
+            double v = st->last_qd[j], a = st->qdd_max[j] * dt; /* inf without a limit: the speed limit */
+            lo = v - a < -cap ? -cap : (v - a > cap ? cap : v - a);
+            hi = v + a > cap ? cap : (v + a < -cap ? -cap : v + a);
+        }
+        B->lo[j] = lo;
+        B->hi[j] = hi;
+    }
+}
+
 /* laws.SmoothLaw on the pairs closest_pair collected: CLIK alone while nothing is engaged and it is
  * within the speed limit; else the weighted solve of smooth_rows. Returns the largest a_v of the rows;
  * *bounded: a bound is active. */
@@ -2681,7 +2717,11 @@ static double smooth_law(const Step *st, Strongest *h, double *qd, int *bounded)
         contact_direction(st, engaged[i]);
     }
     double top = smooth_rows(st, engaged, ne, &R);
-    *bounded = weighted_solve(&R, st->k.J, nj, st->task.xdot, st->task.lam2, st->prm->qd_max, qd);
+    Box B;
+    reach(st, ne > 0, &B);
+    weighted_solve(&R, st->k.J, nj, st->task.xdot, st->task.lam2, &B, qd);
+    for (int j = 0; j < nj; j++) /* the law's saturation: a joint at its speed limit */
+        *bounded |= qd[j] <= -st->prm->qd_max || qd[j] >= st->prm->qd_max;
     return top;
 }
 
