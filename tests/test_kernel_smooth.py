@@ -735,3 +735,44 @@ def test_the_pandas_null_space_first_paper_step_is_compiled_and_equals_numpy(mod
                                    atol=1e-9, rtol=0)
     assert active >= 20  # the perturbation is part of most commands (measured: 31-38 of 40; 28 of the 120
     # states have σ_min(J) < ε, where eq. (4) damps)
+
+
+@pytest.mark.parametrize("mode", ["I", "II", "III"])
+def test_with_pairs_engaged_the_command_is_the_minimiser_within_one_periods_reach(monkeypatch, mode):
+    """With acceleration limits and a pair engaged, the law chooses among the velocities reachable from the
+    previous command v within one period: |q̇_j − v_j| <= q̈max_j dt, within ±θ̇max. The box is built here
+    from the robot's acceleration table (Robot.acceleration_limit, the safe preset's "robot"), not read
+    from the controller; both backends' commands lie in it, meet the first-order optimality conditions of
+    the law's problem over it (the projected gradient vanishes) and agree to 1e-9. Random UR5 states
+    with a sphere beside a link and a previous command of up to 2 rad/s per joint."""
+    rng = np.random.default_rng({"I": 21, "II": 22, "III": 23}[mode])
+    seen = _spy_on_solve(monkeypatch)
+    params = Params.preset("safe")
+    reach = np.asarray(ROBOT.acceleration_limit, dtype=float) * params.dt
+    pinned = 0
+    for _ in range(15):
+        q = Q0 + rng.normal(0.0, 0.3, size=6)
+        pts = ARM.points(q)
+        obstacles = Obstacles.of([Sphere(_near(pts, rng, 0.08), 0.04, _velocity(rng))])
+        pose = ROBOT.ee_pose(q)
+        target = Target(pose.translation + rng.normal(0.0, 0.05, size=3), pose.rotation, rng.normal(0.0, 0.2, 3),
+                        np.zeros(3))
+        v = rng.uniform(-2.0, 2.0, 6)
+        lo, hi = np.clip(v - reach, -np.pi, np.pi), np.clip(v + reach, -np.pi, np.pi)
+        raw = {}
+        seen.clear()
+        for backend in ("numpy", "kernel"):
+            ctrl = Controller(ROBOT, params, mode, backend=backend)
+            ctrl._last = _last(v, np.zeros(6))
+            res = ctrl.step(q, target, obstacles)
+            raw[backend] = res.out[OUT_QD_RAW:OUT_QD_RAW + 6].copy()
+        if "args" not in seen or not res.activation > 0.0:
+            continue
+        A, b, w, one_sided, J, rhs, damping_, _, _ = seen["args"]
+        for backend, x in raw.items():
+            assert np.all(x >= lo - 1e-12) and np.all(x <= hi + 1e-12), backend
+            projected, grad = _projected_gradient((A, b, w, one_sided, J, rhs, damping_, lo, hi), x)
+            assert np.abs(projected).max() < 1e-7 * max(1.0, float(np.abs(grad).max())), backend
+        np.testing.assert_allclose(raw["kernel"], raw["numpy"], atol=1e-9, rtol=0)
+        pinned += int(np.sum((raw["numpy"] <= lo + 1e-12) | (raw["numpy"] >= hi - 1e-12)) >= 1)
+    assert pinned >= 5  # the reach binds (a pair asks for more than one period's acceleration)

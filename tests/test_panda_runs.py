@@ -31,11 +31,6 @@ KNOWN = {
         "(234/s), the joints saturate, and link 6's housing meets sphere 2 (mesh -0.0036 m) at an axis distance "
         "of 0.052 m (the law's pair: F-G and sphere 2): the paper's axis distances keep r_min = 0.05 m from "
         "axes that the housings' meshes reach 0.07 m from (their capsules E-F, F-F6: 0.070, 0.069 m)"),
-    ("panda", "linear-path", "safe"): (
-        "the same sphere 2 ahead of link 6 with sphere 1 beside the fingers: both rows' normals are horizontal "
-        "and opposed across the tool, none asks for the way down; the speed-bounded, acceleration-limited "
-        "smooth law is trapped between them, its capsule clearance reaches -0.022 m and link 6's mesh -0.008 m, "
-        "the task stops 154 mm short"),
 }
 
 

@@ -227,3 +227,53 @@ def test_the_solve_meets_the_optimality_conditions_on_many_pinned_instances():
         _, g = _objective_and_gradient(x, *inst)
         scale = max(1.0, np.abs(g).max(), float(np.abs(2 * inst[4].T @ inst[5]).max()))
         assert np.linalg.norm(x - np.clip(x - g / scale, lo, hi)) <= 1e-7, i
+
+
+def test_the_solve_finds_the_minimiser_within_a_reach_box_around_the_previous_command():
+    """The box the law solves in while pairs are engaged: the velocities reachable in one period from the
+    previous command, v ± q̈max·dt within ±θ̇max (Controller._reach), which need not contain 0 and is
+    asymmetric. Oracle: brute-force enumeration, as above. The boxes are narrow (the UR5's 40 rad/s²
+    over 1 ms is 0.04 rad/s) and the rows pull far outside them, so most joints end at a bound."""
+    from cobot_avoidance.laws import weighted_solve
+
+    rng = np.random.default_rng(17)
+    at_bounds = []
+    for _ in range(10):
+        inst = _hard_instance(rng)
+        v = rng.uniform(-3.3, 3.3, 6)  # (a previous command beyond the speed limit only clips the box)
+        step = rng.choice([0.04, 0.3, 2.0], 6)
+        lo, hi = np.clip(v - step, -np.pi, np.pi), np.clip(v + step, -np.pi, np.pi)
+        x, _, _ = weighted_solve(*inst, lo, hi)
+        ref = _by_enumeration(*inst, lo, hi)
+        assert ref is not None
+        np.testing.assert_allclose(x, ref, atol=1e-6)
+        assert np.all(x >= lo) and np.all(x <= hi)
+        at_bounds.append(int(np.sum((ref <= lo) | (ref >= hi))))
+    assert min(at_bounds) >= 1 and max(at_bounds) >= 4
+
+
+def test_the_floor_and_self_margins_yield_to_an_obstacles_activation():
+    """laws.smooth_rows' targets by hand (no acceleration limits: the damper is k_e·gap): a floor pair at
+    d = 0.03 m held at r_min = 0.05 m asks the link away at k_e (0.05 − 0.03) = 0.4 m/s alone; with an
+    obstacle's pair engaged at a_v = 0.6 its hold is r_min (1 − 0.6) = 0.02 m, so it lets the link
+    approach at k_e (0.03 − 0.02) = 0.2 m/s; at a_v = 1 the hold is 0 (0.6 m/s). The obstacle's own row
+    is unchanged (still, hold 0: −k_e·d)."""
+    from cobot_avoidance.environment import FLOOR
+    from cobot_avoidance.laws import Contact, LawInput, smooth_rows
+
+    n = 6
+    J0p = np.eye(3, n)
+    up = np.array([0.0, 0.0, 1.0])
+
+    def contact(obstacle, d, a_v, hold):
+        return Contact(1, obstacle, d, np.zeros(3), np.zeros(3), J0p, up, np.zeros(3), 0.0, 0.1, a_v,
+                       np.zeros(3), hold)
+
+    inp = LawInput("I", np.eye(6, n), np.zeros(6), np.zeros(n), None, lambda d: [], lambda d: [], 1e-3, 0.1,
+                   0.05, 0.3, 0.01, 0.1, k_e=20.0)
+    floor = contact(FLOOR, 0.03, 0.8, 0.05)
+    _, b, _, _ = smooth_rows(inp, [floor])
+    assert b[0] == pytest.approx(20.0 * (0.05 - 0.03))
+    for a_v, hold in ((0.6, 0.02), (1.0, 0.0)):
+        _, b, _, _ = smooth_rows(inp, [floor, contact(0, 0.04, a_v, None)])
+        assert b[0] == pytest.approx(-20.0 * (0.03 - hold)) and b[1] == pytest.approx(-20.0 * 0.04)

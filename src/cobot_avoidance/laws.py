@@ -19,7 +19,7 @@ and [m/s].
       min  Σ_k W a_v,k max(0, b_k − n_kᵀ J_0p,k q̇)²             every engaged (segment, obstacle) pair
          + W max_k(a_v,k) ‖J_o,mode q̇ − ω_mode‖²                  the mode's rotations held, eqs. 15, 17
          + ‖J q̇ − (ẋ_e + K e)‖² + λ² ‖q̇‖²                        the CLIK task, eq. (11), damped, eq. (4)
-      s.t. |q̇_j| <= θ̇max
+      s.t. |q̇_j| <= θ̇max,  and with pairs engaged  |q̇_j − q̇_prev,j| <= q̈max,j dt
 
   with W = :data:`PRIORITY_WEIGHT`. Each pair's row is one-sided, a velocity damper: P_r's normal speed
   must be at least b_k = (the obstacle's approach speed) − k_e (d_k − d_hold) (:func:`row_target`), so
@@ -32,7 +32,14 @@ and [m/s].
   ties broken by the order (segment, obstacle index) (:func:`strongest`); the compiled step has the
   same static capacity. Where that choice changes (the 64th and 65th pair swap) the command jumps.
   With acceleration limits, every feedback term (K e, the damper) is shaped to what the joints can
-  brake, and the jerk-limited tracking of :mod:`cobot_avoidance.limits` follows.
+  brake, and the jerk-limited tracking of :mod:`cobot_avoidance.limits` follows. While pairs are
+  engaged the solve chooses among the velocities the joints can reach from the previous command
+  within one period (``LawInput.reach``), so the acceleration goes to the rows first and to the task
+  with what is left; the last stage alone, tracking a far target joint by joint, spent it on whatever
+  each joint lacked most (on the Panda in linear-path the law's rows held while the command sent
+  broke them by up to 1 m/s, 6 cm into a still sphere). The floor's and the arm's own margins (d_hold =
+  r_min) shrink by the largest obstacle activation (:func:`yielded`), so that they do not hold a link
+  against a limb that comes on.
 * ``"priority"`` (:class:`PriorityLaw`): every movable segment whose capsule has an obstacle within
   its region of influence contributes one repulsion row n_kᵀ J_0p,k q̇ = a_v,k v_rep (its normal
   direction d̂_o only, the tangential motion is left free); the rows are solved as a strict
