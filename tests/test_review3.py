@@ -1,0 +1,89 @@
+"""Adversarial review of the reach box (h-review3): laws.weighted_solve in a box with a zero-width joint.
+
+The reach box clip(q̇_prev ± q̈max·dt, ±θ̇max) (Controller._reach, _kernel.c reach) has lo = hi on a
+joint whose previous command is beyond the speed limit by more than one period's acceleration — the
+public ``Controller.last_qd`` setter (e.g. the robot's measured velocity when the controller takes
+over) can make it so. There the active-set solve frees that joint (its gradient points "into" the box
+from the lower bound), its Newton step leaves the box at once (t_max = 0), the line search fails, and
+every other held joint is freed in turn without a step: the solve returns its clipped starting point,
+not the minimiser. The ±θ̇max box of the previous law never had a zero-width joint.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from cobot_avoidance import Controller, Obstacles, Params, Robot, Target, laws
+from cobot_avoidance.controller import OUT_QD_RAW
+from cobot_avoidance.obstacles import Sphere
+from test_smooth_law import _by_enumeration, _objective_and_gradient
+
+
+def _f(x):
+    """The objective of the instance below, by hand: ‖J x − rhs‖², J = [[1.3, 0.8], [0.3, −0.3]]."""
+    return (1.3 * x[0] + 0.8 * x[1] - 4.4) ** 2 + (0.3 * x[0] - 0.3 * x[1] - 5.9) ** 2
+
+
+def test_the_solve_finds_the_minimiser_when_a_joint_box_has_zero_width():
+    """Joint 0 fixed at 1 (lo = hi = 1), joint 1 in [−1, 1], no rows, λ = 0. With x0 = 1,
+    f(1, x1) = (0.8 x1 − 3.1)² + (0.3 x1 + 5.6)², df/dx1 = 1.46 x1 − 1.6 < 0 on [−1, 1]: the minimiser
+    is x1 = 1 (f = 40.10), not the clipped start x1 = −1 (f = 50.02)."""
+    J = np.array([[1.3, 0.8], [0.3, -0.3]])
+    rhs = np.array([4.4, 5.9])
+    none = np.zeros((0, 2))
+    lo, hi = np.array([1.0, -1.0]), np.array([1.0, 1.0])
+    x, _, _ = laws.weighted_solve(none, np.zeros(0), np.zeros(0), np.zeros(0, bool), J, rhs, 0.0, lo, hi)
+    assert abs(_f(np.array([1.0, 1.0])) - 40.10) < 1e-9 and abs(_f(np.array([1.0, -1.0])) - 50.02) < 1e-9
+    np.testing.assert_allclose(x, [1.0, 1.0], atol=1e-9)
+
+
+def test_the_safe_command_is_the_minimiser_after_last_qd_is_set_beyond_the_speed_limit():
+    """The UR5, safe preset, a sphere 0.1-0.18 m beside a moving link, the previous command set through
+    ``last_qd`` with one joint at 3.3 rad/s (beyond θ̇max + q̈max·dt = π + 0.04): the law's command
+    (both backends) is the minimiser of the problem it built (laws.weighted_solve's arguments, recorded),
+    found by brute-force enumeration (tests/test_smooth_law.py _by_enumeration)."""
+    seen: dict = {}
+    solve = laws.weighted_solve
+
+    def spy(*args, **kwargs):
+        seen["args"] = args
+        return solve(*args, **kwargs)
+
+    robot, params = Robot.load("ur5"), Params.preset("safe")
+    rng = np.random.default_rng(0)
+    checked = 0
+    laws.weighted_solve = spy
+    try:
+        for _ in range(12):
+            q = np.asarray(robot.q0, float) + rng.normal(0, 0.3, 6)
+            kin = robot.kinematics(q)
+            seg = robot.segments[int(rng.integers(len(robot.segments) // 2, len(robot.segments)))]
+            a, b = kin.points[seg.proximal], kin.points[seg.distal]
+            side = rng.normal(size=3)
+            side -= side @ (b - a) * (b - a) / max(float((b - a) @ (b - a)), 1e-12)
+            centre = a + rng.uniform(0.2, 0.9) * (b - a) + (0.1 + rng.uniform(0, 0.08)) * side / np.linalg.norm(side)
+            obstacles = Obstacles.of([Sphere(centre, 0.05, rng.normal(0, 0.5, 3))])
+            pose = robot.ee_pose(q)
+            target = Target(pose.translation + rng.normal(0, 0.05, 3), pose.rotation, rng.normal(0, 0.2, 3), np.zeros(3))
+            last = rng.uniform(-1.0, 1.0, 6)
+            last[rng.integers(6)] = np.sign(rng.normal()) * 3.3
+            raw = {}
+            for backend in ("numpy", "kernel"):
+                seen.clear()
+                ctrl = Controller(robot, params, "I", backend=backend)
+                ctrl.last_qd = last
+                raw[backend] = ctrl.step(q, target, obstacles).out[OUT_QD_RAW:OUT_QD_RAW + 6].copy()
+                if backend == "numpy":
+                    args = seen.get("args")
+            if args is None:
+                continue
+            ref = _by_enumeration(*args)
+            assert ref is not None
+            f_ref, _ = _objective_and_gradient(ref, *args[:7])
+            for backend, x in raw.items():
+                f, _ = _objective_and_gradient(x, *args[:7])
+                assert f <= f_ref * (1 + 1e-9) + 1e-9, (backend, f, f_ref)
+                np.testing.assert_allclose(x, ref, atol=1e-6)
+            checked += 1
+    finally:
+        laws.weighted_solve = solve
+    assert checked >= 8
