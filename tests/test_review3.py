@@ -26,13 +26,13 @@ def _f(x):
 def test_the_solve_finds_the_minimiser_when_a_joint_box_has_zero_width():
     """Joint 0 fixed at 1 (lo = hi = 1), joint 1 in [−1, 1], no rows, λ = 0. With x0 = 1,
     f(1, x1) = (0.8 x1 − 3.1)² + (0.3 x1 + 5.6)², df/dx1 = 1.46 x1 − 1.6 < 0 on [−1, 1]: the minimiser
-    is x1 = 1 (f = 40.10), not the clipped start x1 = −1 (f = 50.02)."""
+    is x1 = 1 (f = 40.10), not the clipped start x1 = −1 (f = 43.30)."""
     J = np.array([[1.3, 0.8], [0.3, -0.3]])
     rhs = np.array([4.4, 5.9])
     none = np.zeros((0, 2))
     lo, hi = np.array([1.0, -1.0]), np.array([1.0, 1.0])
     x, _, _ = laws.weighted_solve(none, np.zeros(0), np.zeros(0), np.zeros(0, bool), J, rhs, 0.0, lo, hi)
-    assert abs(_f(np.array([1.0, 1.0])) - 40.10) < 1e-9 and abs(_f(np.array([1.0, -1.0])) - 50.02) < 1e-9
+    assert abs(_f(np.array([1.0, 1.0])) - 40.10) < 1e-9 and abs(_f(np.array([1.0, -1.0])) - 43.30) < 1e-9
     np.testing.assert_allclose(x, [1.0, 1.0], atol=1e-9)
 
 
@@ -87,3 +87,62 @@ def test_the_safe_command_is_the_minimiser_after_last_qd_is_set_beyond_the_speed
     finally:
         laws.weighted_solve = solve
     assert checked >= 8
+
+
+def test_the_safe_law_uses_the_acceleration_limit_to_evade_a_fast_obstacle():
+    """approach_scenario seed 1 (a sphere driven at a UR5 link at 1.49 m/s), safe preset, exact robot.
+    The acceleration the command actually shows, (q̇_k+1 − q̇_k)/dt from the recorded commands, is compared
+    with the robot's own table (Robot.acceleration_limit). Before the reach box the joints braked and
+    escaped at their limit (max |q̈_j|/q̈max_j = 1.0 on five joints, clearance +52 mm); with it no joint
+    exceeds 0.27 of its limit and the sphere goes 55 mm into the link's capsule. Why 0.27: the law's command
+    is at most one period's acceleration from the previous one (v ± q̈max·dt), and the jerk-limited tracking
+    (limits.track) towards a target that near never builds its acceleration past ~0.27 q̈max (it plans to
+    arrive there without overshoot) — the box caps the arm's acceleration while any pair is engaged."""
+    from cobot_avoidance.approach import approach_scenario
+    from cobot_avoidance.simulate import simulate
+
+    robot, params = Robot.load("ur5"), Params.preset("safe")
+    ap = approach_scenario(1, (1.0, 2.0), robot, params)
+    tr = simulate(ap.scenario, "I", params=params, robot=robot, mesh_distance=False, robot_model=None)
+    k0, k = int(np.argmax(tr.activation > 0)), int(np.argmin(tr.clearance))
+    ratio = np.abs(np.diff(tr.qd, axis=0) / tr.dt)[k0:k].max(axis=0) / np.asarray(robot.acceleration_limit)
+    assert ratio.max() >= 0.9, ratio
+    assert tr.clearance.min() > 0.0
+
+
+def test_a_still_box_beside_the_shoulder_does_not_drop_the_tools_floor_margin():
+    """The UR5 tracks a line 0.40 m straight down from q0 (its target ends below the floor's margin)
+    while a still box stands 11 mm beside the shoulder link (segment 1, which only the base joint moves:
+    a_v = 1 all run, on a link the task does not bring near the floor). The tool capsule's floor clearance,
+    computed here from the recorded q (Robot.kinematics, link_radii), stayed at r_min = 50 mm before the
+    yield; with it the floor's hold is r_min (1 − 1) = 0 and the tool capsule goes down to the floor (0.0 mm),
+    although nothing pushes it there. Asserted: at least half the margin is kept."""
+    from cobot_avoidance.link_radii import link_radii
+    from cobot_avoidance.scenarios import load_scenario
+    from cobot_avoidance.simulate import simulate
+    import tempfile, pathlib
+
+    toml = """name = "still-box-floor"
+robot = "ur5"
+duration = 4.0
+dt = 0.001
+q0 = [0.0, -1.5707963267948966, 1.5707963267948966, -1.5707963267948966, -1.5707963267948966, 0.0]
+[task]
+kind = "linear"
+displacement = [0.0, 0.0, -0.40]
+[[obstacles]]
+shape = "box"
+position = [-0.17, 0.068, 0.089]
+half_extents = [0.05, 0.05, 0.05]
+"""
+    with tempfile.TemporaryDirectory() as d:
+        path = pathlib.Path(d) / "s.toml"
+        path.write_text(toml)
+        sc = load_scenario(path)
+    robot, params = Robot.load("ur5"), Params.preset("safe")
+    tr = simulate(sc, "I", params=params, robot=robot, mesh_distance=False, robot_model=None)
+    assert tr.activation[len(tr.t) // 2:].min() == 1.0  # the box is engaged throughout the descent
+    radii, tool = link_radii(robot), robot.segments[-1]
+    lowest = min(min(robot.kinematics(q).points[tool.proximal][2], robot.kinematics(q).points[tool.distal][2])
+                 for q in tr.q[::20]) - radii[len(robot.segments) - 1]
+    assert lowest >= 0.5 * params.r_min, lowest
