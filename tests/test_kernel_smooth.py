@@ -740,15 +740,17 @@ def test_the_pandas_null_space_first_paper_step_is_compiled_and_equals_numpy(mod
 @pytest.mark.parametrize("mode", ["I", "II", "III"])
 def test_with_pairs_engaged_the_command_is_the_minimiser_within_one_periods_reach(monkeypatch, mode):
     """With acceleration limits and a pair engaged, the law chooses among the velocities reachable from the
-    previous command v within one period: |q̇_j − v_j| <= q̈max_j dt, within ±θ̇max. The box is built here
-    from the robot's acceleration table (Robot.acceleration_limit, the safe preset's "robot"), not read
-    from the controller; both backends' commands lie in it, meet the first-order optimality conditions of
+    previous command v within the reaction time τ: |q̇_j − v_j| <= q̈max_j τ, within ±θ̇max, τ = dt +
+    2 max_j(q̈max_j / q⃛max_j) (docs/parameters.md). The box is built here from the robot's tables
+    (Robot.acceleration_limit, jerk_limit: the safe preset's "robot"), not read from the controller;
+    both backends' commands lie in it, meet the first-order optimality conditions of
     the law's problem over it (the projected gradient vanishes) and agree to 1e-9. Random UR5 states
     with a sphere beside a link and a previous command of up to 2 rad/s per joint."""
     rng = np.random.default_rng({"I": 21, "II": 22, "III": 23}[mode])
     seen = _spy_on_solve(monkeypatch)
     params = Params.preset("safe")
-    reach = np.asarray(ROBOT.acceleration_limit, dtype=float) * params.dt
+    qdd, qddd = np.asarray(ROBOT.acceleration_limit, float), np.asarray(ROBOT.jerk_limit, float)
+    reach = qdd * (params.dt + 2.0 * float(np.max(qdd / qddd)))
     pinned = 0
     for _ in range(15):
         q = Q0 + rng.normal(0.0, 0.3, size=6)
@@ -757,7 +759,7 @@ def test_with_pairs_engaged_the_command_is_the_minimiser_within_one_periods_reac
         pose = ROBOT.ee_pose(q)
         target = Target(pose.translation + rng.normal(0.0, 0.05, size=3), pose.rotation, rng.normal(0.0, 0.2, 3),
                         np.zeros(3))
-        v = rng.uniform(-2.0, 2.0, 6)
+        v = rng.uniform(-3.0, 3.0, 6)
         lo, hi = np.clip(v - reach, -np.pi, np.pi), np.clip(v + reach, -np.pi, np.pi)
         raw = {}
         seen.clear()

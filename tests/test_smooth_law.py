@@ -231,9 +231,10 @@ def test_the_solve_meets_the_optimality_conditions_on_many_pinned_instances():
 
 def test_the_solve_finds_the_minimiser_within_a_reach_box_around_the_previous_command():
     """The box the law solves in while pairs are engaged: the velocities reachable in one period from the
-    previous command, v ± q̈max·dt within ±θ̇max (Controller._reach), which need not contain 0 and is
-    asymmetric. Oracle: brute-force enumeration, as above. The boxes are narrow (the UR5's 40 rad/s²
-    over 1 ms is 0.04 rad/s) and the rows pull far outside them, so most joints end at a bound."""
+    previous command, v ± q̈max·τ within ±θ̇max (Controller._reach), which need not contain 0 and is
+    asymmetric. Oracle: brute-force enumeration, as above. The boxes are narrow (the Panda's 7.5 rad/s²
+    over its 5 ms reaction time is 0.04 rad/s) to wide (the UR5's 40 rad/s² over 41 ms: 1.6 rad/s), and
+    the rows pull far outside them, so joints end at a bound."""
     from cobot_avoidance.laws import weighted_solve
 
     rng = np.random.default_rng(17)
@@ -241,7 +242,7 @@ def test_the_solve_finds_the_minimiser_within_a_reach_box_around_the_previous_co
     for _ in range(10):
         inst = _hard_instance(rng)
         v = rng.uniform(-3.3, 3.3, 6)  # (a previous command beyond the speed limit only clips the box)
-        step = rng.choice([0.04, 0.3, 2.0], 6)
+        step = rng.choice([0.04, 0.3, 1.6], 6)
         lo, hi = np.clip(v - step, -np.pi, np.pi), np.clip(v + step, -np.pi, np.pi)
         x, _, _ = weighted_solve(*inst, lo, hi)
         ref = _by_enumeration(*inst, lo, hi)

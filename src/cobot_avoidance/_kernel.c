@@ -2073,15 +2073,21 @@ static double *add_row(Rows *R, const double *v, const double *J0p, int nj, doub
     return row;
 }
 
-/* laws.yielded: the factor 1 - a_max of the environment's hold distances, a_max the largest a_v of an
- * obstacle's pair (obstacle >= 0) among the engaged. */
-static double yielded(Contact *const *engaged, int ne)
+/* laws.yielded: the factor 1 - a of an environment contact's hold distance, a the largest a_v of an
+ * obstacle's pair (obstacle >= 0) among the engaged on the contact's segment or, for a self pair, on its
+ * other segment (SELF_CODE - code); 1 for an obstacle's own pair. */
+static double yielded(const Contact *c, Contact *const *engaged, int ne)
 {
-    double a_max = 0.0;
-    for (int i = 0; i < ne; i++)
-        if (engaged[i]->obstacle >= 0 && engaged[i]->activation > a_max)
-            a_max = engaged[i]->activation;
-    return 1.0 - a_max;
+    if (c->obstacle >= 0)
+        return 1.0;
+    Py_ssize_t other = c->obstacle <= SELF_CODE ? SELF_CODE - c->obstacle : -1;
+    double a = 0.0;
+    for (int i = 0; i < ne; i++) {
+        const Contact *e = engaged[i];
+        if (e->obstacle >= 0 && (e->segment == c->segment || e->segment == other) && e->activation > a)
+            a = e->activation;
+    }
+    return 1.0 - a;
 }
 
 /* laws.smooth_rows: each engaged pair's one-sided repulsion row (and its escape row where blocked),
@@ -2090,10 +2096,11 @@ static double yielded(Contact *const *engaged, int ne)
 static double smooth_rows(const Step *st, Contact *const *engaged, int ne, Rows *R)
 {
     const int nj = st->ch->nj, held = st->mode == 1 ? 0 : (st->mode == 2 ? 2 : 3);
-    double top = 0.0, yield = yielded(engaged, ne);
+    double top = 0.0;
     R->count = 0;
     for (int i = 0; i < ne; i++) {
         const Contact *c = engaged[i];
+        double yield = yielded(c, engaged, ne);
         double *row = add_row(R, c->direction, c->J0p, nj, PRIORITY_WEIGHT * c->activation, 1);
         R->b[R->count++] = row_target(st, c, row, yield);
         if (c->escape_weight > 0.0) { /* the blocked row's push, across it */
@@ -2446,7 +2453,7 @@ static int release(const int *held, const double *x, const double *grad, int n, 
     double best = 0.0;
     int joint = -1;
     for (int j = 0; j < n; j++) {
-        if (!held[j])
+        if (!held[j] || !(B->lo[j] < B->hi[j])) /* a joint whose box has no width stays */
             continue;
         double inward = x[j] <= B->lo[j] ? -grad[j] : grad[j];
         if (inward > best) {
@@ -2680,15 +2687,15 @@ static double paper_law(const Step *st, const Contact *c, double *qd)
 }
 
 /* controller._reach: the box of the law's solve. With pairs engaged and acceleration limits, the joint
- * velocities reachable from the previous command within one period, last_qd +- qdd_max dt, within the
- * speed limit; else the speed limit +-qd_max alone. */
+ * velocities reachable from the previous command within the reaction time, last_qd +- qdd_max delay,
+ * within the speed limit; else the speed limit +-qd_max alone. */
 static void reach(const Step *st, int engaged, Box *B)
 {
-    const double cap = st->prm->qd_max, dt = st->prm->dt;
+    const double cap = st->prm->qd_max, tau = st->delay;
     for (int j = 0; j < st->ch->nj; j++) {
         double lo = -cap, hi = cap;
         if (engaged && st->limits) {
-            double v = st->last_qd[j], a = st->qdd_max[j] * dt; /* inf without a limit: the speed limit */
+            double v = st->last_qd[j], a = st->qdd_max[j] * tau; /* inf without a limit: the speed limit */
             lo = v - a < -cap ? -cap : (v - a > cap ? cap : v - a);
             hi = v + a > cap ? cap : (v + a < -cap ? -cap : v + a);
         }

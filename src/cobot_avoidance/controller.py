@@ -746,11 +746,15 @@ class Controller:
                                   np.array(rows), pairs, qd, stop, reaction, p.ssm_margin)
 
     def _reach(self, bounds: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray] | None:
-        """The joint velocities [rad/s] reachable from the previous command within one period under the
-        acceleration limits, q̇_prev ± q̈_max·dt, within the speed ``bounds`` (``None`` without limits)."""
+        """The joint velocities [rad/s] reachable from the previous command within the reaction time τ
+        [s] under the acceleration limits, q̇_prev ± q̈_max·τ, within the speed ``bounds`` (``None``
+        without limits). τ (limits.reaction_time: a period plus the jerk-limited reversal of the
+        acceleration) is the horizon the braking of every feedback term already plans with; one period
+        would be too short a horizon: the jerk-limited tracking, which lands on its target without
+        overshoot, then never builds up more than ~0.27 q̈_max on the UR5 towards a target that near."""
         if bounds is None or not self._limits_on:
             return None
-        step = self._qdd_max * self.params.dt
+        step = self._qdd_max * self._delay
         v = self.last_qd
         return np.clip(v - step, *bounds), np.clip(v + step, *bounds)
 

@@ -19,7 +19,7 @@ and [m/s].
       min  Σ_k W a_v,k max(0, b_k − n_kᵀ J_0p,k q̇)²             every engaged (segment, obstacle) pair
          + W max_k(a_v,k) ‖J_o,mode q̇ − ω_mode‖²                  the mode's rotations held, eqs. 15, 17
          + ‖J q̇ − (ẋ_e + K e)‖² + λ² ‖q̇‖²                        the CLIK task, eq. (11), damped, eq. (4)
-      s.t. |q̇_j| <= θ̇max,  and with pairs engaged  |q̇_j − q̇_prev,j| <= q̈max,j dt
+      s.t. |q̇_j| <= θ̇max,  and with pairs engaged  |q̇_j − q̇_prev,j| <= q̈max,j τ
 
   with W = :data:`PRIORITY_WEIGHT`. Each pair's row is one-sided, a velocity damper: P_r's normal speed
   must be at least b_k = (the obstacle's approach speed) − k_e (d_k − d_hold) (:func:`row_target`), so
@@ -34,12 +34,12 @@ and [m/s].
   With acceleration limits, every feedback term (K e, the damper) is shaped to what the joints can
   brake, and the jerk-limited tracking of :mod:`cobot_avoidance.limits` follows. While pairs are
   engaged the solve chooses among the velocities the joints can reach from the previous command
-  within one period (``LawInput.reach``), so the acceleration goes to the rows first and to the task
-  with what is left; the last stage alone, tracking a far target joint by joint, spent it on whatever
-  each joint lacked most (on the Panda in linear-path the law's rows held while the command sent
-  broke them by up to 1 m/s, 6 cm into a still sphere). The floor's and the arm's own margins (d_hold =
-  r_min) shrink by the largest obstacle activation (:func:`yielded`), so that they do not hold a link
-  against a limb that comes on.
+  within the reaction time τ (``LawInput.reach``), so the acceleration goes to the rows first and to
+  the task with what is left; the last stage alone, tracking a far target joint by joint, spent it on
+  whatever each joint lacked most (on the Panda in linear-path the law's rows held while the command
+  sent broke them by up to 1 m/s, 6 cm into a still sphere). The floor's and the arm's own margins
+  (d_hold = r_min) on a link shrink by the activation of the obstacles pressing that link
+  (:func:`yielded`), so that they do not hold it against a limb that comes on.
 * ``"priority"`` (:class:`PriorityLaw`): every movable segment whose capsule has an obstacle within
   its region of influence contributes one repulsion row n_kᵀ J_0p,k q̇ = a_v,k v_rep (its normal
   direction d̂_o only, the tangential motion is left free); the rows are solved as a strict
@@ -78,7 +78,8 @@ from .inverse import damped_pinv, damping_factor
 # by about 1/W of what it asks (1 %); SMOOTH_MAX_PAIRS, the most engaged pairs taken as rows;
 # NEWTON_ITERATIONS, NEWTON_TOL, ARMIJO and MIN_STEP of the solve; LSTSQ_RCOND of its least-squares
 # systems.
-from .layout import ARMIJO, LSTSQ_RCOND, MIN_STEP, NEWTON_ITERATIONS, NEWTON_TOL, PRIORITY_WEIGHT, SMOOTH_MAX_PAIRS
+from .layout import (ARMIJO, LSTSQ_RCOND, MIN_STEP, NEWTON_ITERATIONS, NEWTON_TOL, PRIORITY_WEIGHT, SELF_CODE,
+                     SMOOTH_MAX_PAIRS)
 
 #: Singular values below this are treated as zero in the exact null-space projectors.
 PROJECTOR_TOL = 1e-9
@@ -142,10 +143,10 @@ class LawInput:
         v_rep, r_min, eps, lambda_max: The parameters of eqs. (4), (11), (13).
         bounds: (lo, hi) the joint speed limits ±q̇_max, in [rad/s], for a law that honours them
             (``bounded = True``); ``None``: none.
-        reach: (lo, hi) the joint velocities reachable from the previous command within one period
-            under the acceleration limits, q̇_prev ± q̈_max·dt, within ``bounds``, in [rad/s] (``None``:
-            no acceleration limits). A law that chooses within it decides the acceleration itself,
-            rather than leaving it to the last stage's per-joint tracking.
+        reach: (lo, hi) the joint velocities reachable from the previous command within the reaction
+            time under the acceleration limits, q̇_prev ± q̈_max·delay, within ``bounds``, in [rad/s]
+            (``None``: no acceleration limits). A law that chooses within it decides where the
+            acceleration goes, rather than leaving it to the last stage's per-joint tracking.
         qdd_max: The joints' acceleration limits, in [rad/s²] (``inf``: none), for feedback terms
             shaped to what the joints can brake (:func:`limits.shaped_gain`).
         delay: How long those terms plan to coast before their braking acts, in [s]
@@ -431,16 +432,29 @@ def row_target(c: Contact, inp: "LawInput") -> float:
 
 
 def yielded(engaged: Sequence[Contact]) -> list[Contact]:
-    """The engaged contacts with the environment's margins yielding to the obstacles: the hold
-    distance of a floor or self pair (obstacle < 0, held at r_min) scaled by 1 − a_max, a_max the
-    largest activation a_v of an obstacle's pair. With no obstacle near, the arm keeps r_min from the
-    floor and from itself; with a person's limb at r_min of a link (a_v = 1) that link may give way
-    towards the floor or another link down to contact of the capsules (hold 0, which the damper still
-    keeps), instead of the two margins fighting while the limb comes on. Continuous in the state."""
-    a_max = max((c.activation for c in engaged if c.obstacle >= 0), default=0.0)
-    if a_max <= 0.0:
+    """The engaged contacts with the environment's margins yielding to the obstacles that press the
+    same links: the hold distance of a floor or self pair (obstacle < 0, held at r_min) scaled by
+    1 − a, a the largest activation a_v of an obstacle's pair on the pair's segment (or, for a self
+    pair, on either of its two segments). With no obstacle at those links the arm keeps r_min from the
+    floor and from itself (an obstacle elsewhere, a shelf beside the shoulder, changes nothing); with a
+    limb at r_min of a link (a_v = 1) that link may give way towards the floor or another link down to
+    contact of the capsules (hold 0, which the damper still keeps), instead of the two margins fighting
+    while the limb comes on. Continuous in the state."""
+    pressed: dict[int, float] = {}
+    for c in engaged:
+        if c.obstacle >= 0:
+            pressed[c.segment] = max(pressed.get(c.segment, 0.0), c.activation)
+    if not pressed:
         return list(engaged)
-    return [replace(c, hold=c.hold * (1.0 - a_max)) if c.obstacle < 0 and c.hold is not None else c for c in engaged]
+    out = []
+    for c in engaged:
+        if c.obstacle < 0 and c.hold is not None:
+            a = pressed.get(c.segment, 0.0)
+            if c.obstacle <= SELF_CODE:  # the other link of a self pair: segment SELF_CODE − code
+                a = max(a, pressed.get(SELF_CODE - c.obstacle, 0.0))
+            c = replace(c, hold=c.hold * (1.0 - a)) if a > 0.0 else c
+        out.append(c)
+    return out
 
 
 def smooth_rows(inp: LawInput, engaged: Sequence[Contact]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -532,13 +546,15 @@ def feasible_fraction(x: np.ndarray, step: np.ndarray, lo: np.ndarray, hi: np.nd
     return max(t, 0.0), block
 
 
-def release(held: np.ndarray, x: np.ndarray, grad: np.ndarray, lo: np.ndarray) -> int:
+def release(held: np.ndarray, x: np.ndarray, grad: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> int:
     """The held joint whose gradient points most into the box, to free it (−1: none, so that x, optimal on
     the free joints, satisfies the optimality conditions of the box: it is the minimiser). At a lower
-    bound f decreases inwards when g_j < 0, at an upper bound when g_j > 0; the first among equals."""
+    bound f decreases inwards when g_j < 0, at an upper bound when g_j > 0; the first among equals. A
+    joint whose box has no width (lo = hi: a previous command beyond the speed limit by more than the
+    reach) is never freed: it has no inside to move into."""
     best, joint = 0.0, -1
     for j in range(len(x)):
-        if held[j]:
+        if held[j] and lo[j] < hi[j]:  # (a joint whose box has no width stays)
             inward = -grad[j] if x[j] <= lo[j] else grad[j]
             if inward > best:
                 best, joint = inward, j
@@ -603,7 +619,7 @@ def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.nd
             t_max, block = feasible_fraction(x, step, lo, hi)
             found = line_search(objective, x, f, step, grad, t_max, lo, hi)
         if found is None:  # the free joints are optimal (no step, or none that decreases f)
-            joint = release(held, x, grad, lo)
+            joint = release(held, x, grad, lo, hi)
             if joint < 0:
                 break
             held[joint] = False
