@@ -135,8 +135,9 @@ def test_safe_preset_collides_10x_less_than_without_avoidance(safe_batch, mode):
 #: obstacle and their own links, the floor or their joint speed limits); the paper preset 106-114, the still arm
 #: 200. The target stays the specification.
 SAFE_RATE_MISSED = (
-    "safe preset: 2.5 / 2.5 / 3.5 % contacts at <= 0.5 m/s over 200 throws (target <= 1 %): arms pinned between "
-    "the obstacle and their own links or their speed limits (issue 10 note)")
+    "safe preset: 2.0 / 2.5 / 3.0 % contacts at <= 0.5 m/s over 200 throws (target <= 1 %; held-out seeds 200:400: "
+    "0 / 1.0 / 1.5 %): arms pinned between the obstacle and their own links, the floor or their speed limits, or "
+    "pushed to full reach (issue 10 note)")
 
 
 @pytest.mark.slow
