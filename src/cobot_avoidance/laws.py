@@ -19,7 +19,7 @@ and [m/s].
       min  Σ_k W a_v,k max(0, b_k − n_kᵀ J_0p,k q̇)²             every engaged (segment, obstacle) pair
          + W max_k(a_v,k) ‖J_o,mode q̇ − ω_mode‖²                  the mode's rotations held, eqs. 15, 17
          + ‖J q̇ − (ẋ_e + K e)‖² + λ² ‖q̇‖²                        the CLIK task, eq. (11), damped, eq. (4)
-      s.t. |q̇_j| <= θ̇max
+      s.t. |q̇_j| <= θ̇max,  and with pairs engaged  |q̇_j − q̇_prev,j| <= q̈max,j τ
 
   with W = :data:`PRIORITY_WEIGHT`. Each pair's row is one-sided, a velocity damper: P_r's normal speed
   must be at least b_k = (the obstacle's approach speed) − k_e (d_k − d_hold) (:func:`row_target`), so
@@ -32,7 +32,14 @@ and [m/s].
   ties broken by the order (segment, obstacle index) (:func:`strongest`); the compiled step has the
   same static capacity. Where that choice changes (the 64th and 65th pair swap) the command jumps.
   With acceleration limits, every feedback term (K e, the damper) is shaped to what the joints can
-  brake, and the jerk-limited tracking of :mod:`cobot_avoidance.limits` follows.
+  brake, and the jerk-limited tracking of :mod:`cobot_avoidance.limits` follows. While pairs are
+  engaged the solve chooses among the velocities the joints can reach from the previous command
+  within the reaction time τ (``LawInput.reach``), so the acceleration goes to the rows first and to
+  the task with what is left; the last stage alone, tracking a far target joint by joint, spent it on
+  whatever each joint lacked most (on the Panda in linear-path the law's rows held while the command
+  sent broke them by up to 1 m/s, 6 cm into a still sphere). The floor's and the arm's own margins
+  (d_hold = r_min) on a link shrink by the activation of the obstacles pressing that link
+  (:func:`yielded`), so that they do not hold it against a limb that comes on.
 * ``"priority"`` (:class:`PriorityLaw`): every movable segment whose capsule has an obstacle within
   its region of influence contributes one repulsion row n_kᵀ J_0p,k q̇ = a_v,k v_rep (its normal
   direction d̂_o only, the tangential motion is left free); the rows are solved as a strict
@@ -57,7 +64,7 @@ the repulsion rows, where it cannot change their normal velocities.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import ClassVar
 
 import numpy as np
@@ -71,7 +78,8 @@ from .inverse import damped_pinv, damping_factor
 # by about 1/W of what it asks (1 %); SMOOTH_MAX_PAIRS, the most engaged pairs taken as rows;
 # NEWTON_ITERATIONS, NEWTON_TOL, ARMIJO and MIN_STEP of the solve; LSTSQ_RCOND of its least-squares
 # systems.
-from .layout import ARMIJO, LSTSQ_RCOND, MIN_STEP, NEWTON_ITERATIONS, NEWTON_TOL, PRIORITY_WEIGHT, SMOOTH_MAX_PAIRS
+from .layout import (ARMIJO, LSTSQ_RCOND, MIN_STEP, NEWTON_ITERATIONS, NEWTON_TOL, PRIORITY_WEIGHT, SELF_CODE,
+                     SMOOTH_MAX_PAIRS)
 
 #: Singular values below this are treated as zero in the exact null-space projectors.
 PROJECTOR_TOL = 1e-9
@@ -133,8 +141,12 @@ class LawInput:
             nearer than that (computed only for laws that ask).
         damping: λ² of the end-effector Jacobian's inversion (eq. 4).
         v_rep, r_min, eps, lambda_max: The parameters of eqs. (4), (11), (13).
-        bounds: (lo, hi) joint velocities reachable this period within the speed and acceleration
-            limits, in [rad/s], for a law that honours them (``bounded = True``); ``None``: none.
+        bounds: (lo, hi) the joint speed limits ±q̇_max, in [rad/s], for a law that honours them
+            (``bounded = True``); ``None``: none.
+        reach: (lo, hi) the joint velocities reachable from the previous command within the reaction
+            time under the acceleration limits, q̇_prev ± q̈_max·delay, within ``bounds``, in [rad/s]
+            (``None``: no acceleration limits). A law that chooses within it decides where the
+            acceleration goes, rather than leaving it to the last stage's per-joint tracking.
         qdd_max: The joints' acceleration limits, in [rad/s²] (``inf``: none), for feedback terms
             shaped to what the joints can brake (:func:`limits.shaped_gain`).
         delay: How long those terms plan to coast before their braking acts, in [s]
@@ -161,6 +173,7 @@ class LawInput:
     v_inf: float = 0.1
     v_sup: float = 0.5
     delay: float = 0.0
+    reach: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)
@@ -418,13 +431,39 @@ def row_target(c: Contact, inp: "LawInput") -> float:
                                                                 inp.delay)
 
 
+def yielded(engaged: Sequence[Contact]) -> list[Contact]:
+    """The engaged contacts with the environment's margins yielding to the obstacles that press the
+    same links: the hold distance of a floor or self pair (obstacle < 0, held at r_min) scaled by
+    1 − a, a the largest activation a_v of an obstacle's pair on the pair's segment (or, for a self
+    pair, on either of its two segments). With no obstacle at those links the arm keeps r_min from the
+    floor and from itself (an obstacle elsewhere, a shelf beside the shoulder, changes nothing); with a
+    limb at r_min of a link (a_v = 1) that link may give way towards the floor or another link down to
+    contact of the capsules (hold 0, which the damper still keeps), instead of the two margins fighting
+    while the limb comes on. Continuous in the state."""
+    pressed: dict[int, float] = {}
+    for c in engaged:
+        if c.obstacle >= 0:
+            pressed[c.segment] = max(pressed.get(c.segment, 0.0), c.activation)
+    if not pressed:
+        return list(engaged)
+    out = []
+    for c in engaged:
+        if c.obstacle < 0 and c.hold is not None:
+            a = pressed.get(c.segment, 0.0)
+            if c.obstacle <= SELF_CODE:  # the other link of a self pair: segment SELF_CODE − code
+                a = max(a, pressed.get(SELF_CODE - c.obstacle, 0.0))
+            c = replace(c, hold=c.hold * (1.0 - a)) if a > 0.0 else c
+        out.append(c)
+    return out
+
+
 def smooth_rows(inp: LawInput, engaged: Sequence[Contact]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The weighted rows of the smooth law: (A, b, w, one_sided) with rows A (K, n), targets b (K,),
     weights w (K,) and which rows are inequalities A_k q̇ >= b_k: the repulsion row of every engaged
-    pair (and its escape row where its direction is blocked), then the mode's rotation rows
-    (equalities)."""
+    pair (and its escape row where its direction is blocked), the environment's margins yielding to the
+    obstacles' (:func:`yielded`), then the mode's rotation rows (equalities)."""
     rows, targets, weights, ineq = [], [], [], []
-    for c in engaged:
+    for c in yielded(engaged):
         b = row_target(c, inp)
         rows.append(c.direction @ c.J0p)
         targets.append(b)
@@ -507,13 +546,15 @@ def feasible_fraction(x: np.ndarray, step: np.ndarray, lo: np.ndarray, hi: np.nd
     return max(t, 0.0), block
 
 
-def release(held: np.ndarray, x: np.ndarray, grad: np.ndarray, lo: np.ndarray) -> int:
+def release(held: np.ndarray, x: np.ndarray, grad: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> int:
     """The held joint whose gradient points most into the box, to free it (−1: none, so that x, optimal on
     the free joints, satisfies the optimality conditions of the box: it is the minimiser). At a lower
-    bound f decreases inwards when g_j < 0, at an upper bound when g_j > 0; the first among equals."""
+    bound f decreases inwards when g_j < 0, at an upper bound when g_j > 0; the first among equals. A
+    joint whose box has no width (lo = hi: a previous command beyond the speed limit by more than the
+    reach) is never freed: it has no inside to move into."""
     best, joint = 0.0, -1
     for j in range(len(x)):
-        if held[j]:
+        if held[j] and lo[j] < hi[j]:  # (a joint whose box has no width stays)
             inward = -grad[j] if x[j] <= lo[j] else grad[j]
             if inward > best:
                 best, joint = inward, j
@@ -523,14 +564,14 @@ def release(held: np.ndarray, x: np.ndarray, grad: np.ndarray, lo: np.ndarray) -
 def line_search(objective, x: np.ndarray, f: float, step: np.ndarray, grad: np.ndarray, t_max: float,
                 lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, float, float] | None:
     """Armijo backtracking along the segment x + t·step, t = t_max, t_max/2, … ≥ MIN_STEP (inside the box:
-    the clip only removes rounding): the first point with f ≤ f(x) + ARMIJO·t·∇f·step, its f and t; None
-    if none decreases f enough."""
+    the clip only removes rounding): the first point with f ≤ f(x) + ARMIJO·t·∇f·step and f < f(x), its f
+    and t; None if none decreases f (enough): to rounding, the free joints are then optimal."""
     t = t_max
     slope = 2.0 * float(grad @ step)
     while t >= MIN_STEP:
         trial = np.clip(x + t * step, lo, hi)
         f_trial = objective(trial)
-        if f_trial <= f + ARMIJO * t * slope:
+        if f_trial <= f + ARMIJO * t * slope and f_trial < f:
             return trial, f_trial, t
         t *= 0.5
     return None
@@ -550,7 +591,9 @@ def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.nd
     free joints with the one-sided rows violated at x counted as equalities (:func:`stacked_system`,
     :func:`newton_step`), as far as the box allows (:func:`feasible_fraction`), with an Armijo line
     search (:func:`line_search`; f decreases at every step, so it cannot cycle); a joint whose bound stops
-    the full step is held there; when the free joints are optimal (step <= NEWTON_TOL) the held joint
+    the full step is held there; when the free joints are optimal (step <= NEWTON_TOL, or no point of the
+    step decreases f: a step above the tolerance that is only rounding, where the rows' weights make M
+    ill-conditioned, must not keep the held joints from being freed) the held joint
     whose gradient points most into the box is freed (:func:`release`), and when there is none x is the
     minimiser. (A projected Newton method, which this replaced, can stall where the projection turns its
     step uphill, and then returned a command far from the minimiser.) The repulsive part, for diagnostics,
@@ -571,16 +614,16 @@ def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.nd
     for _ in range(NEWTON_ITERATIONS):
         M, y = stacked_system(A, b, w, eq | (A @ x < b), J, task_rhs, damping)
         step, grad = newton_step(M, y, x, held)
-        if np.abs(step).max(initial=0.0) <= NEWTON_TOL:
-            joint = release(held, x, grad, lo)
+        found = None
+        if np.abs(step).max(initial=0.0) > NEWTON_TOL:
+            t_max, block = feasible_fraction(x, step, lo, hi)
+            found = line_search(objective, x, f, step, grad, t_max, lo, hi)
+        if found is None:  # the free joints are optimal (no step, or none that decreases f)
+            joint = release(held, x, grad, lo, hi)
             if joint < 0:
                 break
             held[joint] = False
             continue
-        t_max, block = feasible_fraction(x, step, lo, hi)
-        found = line_search(objective, x, f, step, grad, t_max, lo, hi)
-        if found is None:
-            break
         x, f, t = found
         if block >= 0 and t == t_max:  # the bound of `block` stopped the step: hold it there
             x[block] = hi[block] if step[block] > 0.0 else lo[block]
@@ -616,7 +659,9 @@ class SmoothLaw(Law):
         if not engaged and (lo is None or np.all((inp.qd_task >= lo) & (inp.qd_task <= hi))):
             return LawOutput(inp.qd_task, 0.0, np.zeros_like(inp.qd_task))  # CLIK alone, within the limits
         A, b, w, one_sided = smooth_rows(inp, engaged)
-        qd, qd_rep, bounded = weighted_solve(A, b, w, one_sided, inp.J, inp.task_rhs, inp.damping, lo, hi)
+        box = inp.reach if engaged and inp.reach is not None else (lo, hi)
+        qd, qd_rep, _ = weighted_solve(A, b, w, one_sided, inp.J, inp.task_rhs, inp.damping, *box)
+        bounded = lo is not None and bool(np.any((qd <= lo) | (qd >= hi)))  # at the speed limit
         return LawOutput(qd, max((k.activation for k in engaged), default=0.0), qd_rep, bounded)
 
 
