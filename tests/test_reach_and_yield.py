@@ -1,12 +1,18 @@
-"""Adversarial review of the reach box (h-review3): laws.weighted_solve in a box with a zero-width joint.
+"""Regression tests of the safe law's reach box and yielding margins, from an adversarial review.
 
-The reach box clip(q̇_prev ± q̈max·dt, ±θ̇max) (Controller._reach, _kernel.c reach) has lo = hi on a
-joint whose previous command is beyond the speed limit by more than one period's acceleration — the
-public ``Controller.last_qd`` setter (e.g. the robot's measured velocity when the controller takes
-over) can make it so. There the active-set solve frees that joint (its gradient points "into" the box
-from the lower bound), its Newton step leaves the box at once (t_max = 0), the line search fails, and
-every other held joint is freed in turn without a step: the solve returns its clipped starting point,
-not the minimiser. The ±θ̇max box of the previous law never had a zero-width joint.
+While a pair is engaged the smooth law solves within the joint velocities reachable from the previous
+command within the reaction time τ, clip(q̇_prev ± q̈max·τ, ±θ̇max) (Controller._reach, _kernel.c reach),
+and the floor/self margins r_min shrink with the activation of the obstacles on the same links
+(laws.yielded). The review's cases, each against an oracle of its own:
+
+* a joint whose box has no width (lo = hi: a previous command beyond the speed limit by more than the
+  reach, e.g. a measured velocity given through ``Controller.last_qd``) must not be freed by the
+  active-set solve, which then returned its clipped start (a 2-joint case by hand; brute-force
+  enumeration on the UR5's safe step);
+* a fast obstacle needs the joints' full acceleration (a reach of one period capped it at ~0.27 q̈max
+  through the jerk-limited tracking, and a 1.49 m/s sphere went 55 mm into a link);
+* a still box beside the shoulder must not drop the tool's floor margin (a yield by the largest
+  activation anywhere did).
 """
 from __future__ import annotations
 
@@ -63,7 +69,8 @@ def test_the_safe_command_is_the_minimiser_after_last_qd_is_set_beyond_the_speed
             centre = a + rng.uniform(0.2, 0.9) * (b - a) + (0.1 + rng.uniform(0, 0.08)) * side / np.linalg.norm(side)
             obstacles = Obstacles.of([Sphere(centre, 0.05, rng.normal(0, 0.5, 3))])
             pose = robot.ee_pose(q)
-            target = Target(pose.translation + rng.normal(0, 0.05, 3), pose.rotation, rng.normal(0, 0.2, 3), np.zeros(3))
+            target = Target(pose.translation + rng.normal(0, 0.05, 3), pose.rotation, rng.normal(0, 0.2, 3),
+                            np.zeros(3))
             last = rng.uniform(-1.0, 1.0, 6)
             last[rng.integers(6)] = np.sign(rng.normal()) * 3.3
             raw = {}
@@ -93,11 +100,11 @@ def test_the_safe_law_uses_the_acceleration_limit_to_evade_a_fast_obstacle():
     """approach_scenario seed 1 (a sphere driven at a UR5 link at 1.49 m/s), safe preset, exact robot.
     The acceleration the command actually shows, (q̇_k+1 − q̇_k)/dt from the recorded commands, is compared
     with the robot's own table (Robot.acceleration_limit). Before the reach box the joints braked and
-    escaped at their limit (max |q̈_j|/q̈max_j = 1.0 on five joints, clearance +52 mm); with it no joint
-    exceeds 0.27 of its limit and the sphere goes 55 mm into the link's capsule. Why 0.27: the law's command
-    is at most one period's acceleration from the previous one (v ± q̈max·dt), and the jerk-limited tracking
-    (limits.track) towards a target that near never builds its acceleration past ~0.27 q̈max (it plans to
-    arrive there without overshoot) — the box caps the arm's acceleration while any pair is engaged."""
+    escaped at their limit (max |q̈_j|/q̈max_j = 1.0 on five joints, clearance +52 mm); with a box of one
+    period's reach (v ± q̈max·dt) no joint exceeded 0.27 of its limit and the sphere went 55 mm into the
+    link's capsule: the jerk-limited tracking (limits.track) towards a target that near never builds its
+    acceleration past ~0.27 q̈max (it plans to arrive there without overshoot). The reach of the reaction
+    time leaves the tracker its full acceleration."""
     from cobot_avoidance.approach import approach_scenario
     from cobot_avoidance.simulate import simulate
 
@@ -115,12 +122,15 @@ def test_a_still_box_beside_the_shoulder_does_not_drop_the_tools_floor_margin():
     while a still box stands 11 mm beside the shoulder link (segment 1, which only the base joint moves:
     a_v = 1 all run, on a link the task does not bring near the floor). The tool capsule's floor clearance,
     computed here from the recorded q (Robot.kinematics, link_radii), stayed at r_min = 50 mm before the
-    yield; with it the floor's hold is r_min (1 − 1) = 0 and the tool capsule goes down to the floor (0.0 mm),
-    although nothing pushes it there. Asserted: at least half the margin is kept."""
+    yield; with a yield by the largest activation anywhere the floor's hold became r_min (1 − 1) = 0 and the
+    tool capsule went down to the floor (0.0 mm), although nothing pushed it there. The yield now counts
+    only obstacles on the same link. Asserted: at least half the margin is kept."""
+    import pathlib
+    import tempfile
+
     from cobot_avoidance.link_radii import link_radii
     from cobot_avoidance.scenarios import load_scenario
     from cobot_avoidance.simulate import simulate
-    import tempfile, pathlib
 
     toml = """name = "still-box-floor"
 robot = "ur5"
