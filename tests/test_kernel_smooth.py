@@ -738,7 +738,7 @@ def test_the_pandas_null_space_first_paper_step_is_compiled_and_equals_numpy(mod
 
 
 @pytest.mark.parametrize("mode", ["I", "II", "III"])
-def test_with_pairs_engaged_the_command_is_the_minimiser_within_one_periods_reach(monkeypatch, mode):
+def test_with_pairs_engaged_the_command_is_the_minimiser_within_the_reaction_times_reach(monkeypatch, mode):
     """With acceleration limits and a pair engaged, the law chooses among the velocities reachable from the
     previous command v within the reaction time τ: |q̇_j − v_j| <= q̈max_j τ, within ±θ̇max, τ = dt +
     2 max_j(q̈max_j / q⃛max_j) (docs/parameters.md). The box is built here from the robot's tables
