@@ -117,7 +117,7 @@ def test_the_safe_law_uses_the_acceleration_limit_to_evade_a_fast_obstacle():
     assert tr.clearance.min() > 0.0
 
 
-def test_a_still_box_beside_the_shoulder_does_not_drop_the_tools_floor_margin():
+def test_a_still_box_beside_the_shoulder_does_not_drop_the_tools_floor_margin(tmp_path):
     """The UR5 tracks a line 0.40 m straight down from q0 (its target ends below the floor's margin)
     while a still box stands 11 mm beside the shoulder link (segment 1, which only the base joint moves:
     a_v = 1 all run, on a link the task does not bring near the floor). The tool capsule's floor clearance,
@@ -125,9 +125,6 @@ def test_a_still_box_beside_the_shoulder_does_not_drop_the_tools_floor_margin():
     yield; with a yield by the largest activation anywhere the floor's hold became r_min (1 − 1) = 0 and the
     tool capsule went down to the floor (0.0 mm), although nothing pushed it there. The yield now counts
     only obstacles on the same link. Asserted: at least half the margin is kept."""
-    import pathlib
-    import tempfile
-
     from cobot_avoidance.link_radii import link_radii
     from cobot_avoidance.scenarios import load_scenario
     from cobot_avoidance.simulate import simulate
@@ -145,10 +142,9 @@ shape = "box"
 position = [-0.17, 0.068, 0.089]
 half_extents = [0.05, 0.05, 0.05]
 """
-    with tempfile.TemporaryDirectory() as d:
-        path = pathlib.Path(d) / "s.toml"
-        path.write_text(toml)
-        sc = load_scenario(path)
+    path = tmp_path / "still-box-floor.toml"
+    path.write_text(toml)
+    sc = load_scenario(path)
     robot, params = Robot.load("ur5"), Params.preset("safe")
     tr = simulate(sc, "I", params=params, robot=robot, mesh_distance=False, robot_model=None)
     assert tr.activation[len(tr.t) // 2:].min() == 1.0  # the box is engaged throughout the descent
