@@ -591,7 +591,9 @@ def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.nd
     free joints with the one-sided rows violated at x counted as equalities (:func:`stacked_system`,
     :func:`newton_step`), as far as the box allows (:func:`feasible_fraction`), with an Armijo line
     search (:func:`line_search`; f decreases at every step, so it cannot cycle); a joint whose bound stops
-    the full step is held there; when the free joints are optimal (step <= NEWTON_TOL, or no point of the
+    the full step is held there (also a free joint on its bound that the step would leave: a step of
+    length 0; without this the method stopped there, short of the minimiser, taking the blocked step for
+    optimality); when the free joints are optimal (step <= NEWTON_TOL, or no point of the
     step decreases f: a step above the tolerance that is only rounding, where the rows' weights make M
     ill-conditioned, must not keep the held joints from being freed) the held joint
     whose gradient points most into the box is freed (:func:`release`), and when there is none x is the
@@ -617,6 +619,10 @@ def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.nd
         found = None
         if np.abs(step).max(initial=0.0) > NEWTON_TOL:
             t_max, block = feasible_fraction(x, step, lo, hi)
+            if block >= 0 and t_max == 0.0:  # a free joint on its bound that the step would leave: hold it
+                x[block] = hi[block] if step[block] > 0.0 else lo[block]
+                held[block] = True
+                continue
             found = line_search(objective, x, f, step, grad, t_max, lo, hi)
         if found is None:  # the free joints are optimal (no step, or none that decreases f)
             joint = release(held, x, grad, lo, hi)
