@@ -90,3 +90,152 @@ def test_both_backends_reach_the_minimiser_on_the_blocked_step_of_the_benchmark_
         assert ref is not None
         for backend, x in raw.items():
             np.testing.assert_allclose(x, ref, atol=1e-7, err_msg=f"{backend} step {k}")
+
+
+# --- the warm start: the previous step's solution and held bounds change only the path ---------------
+
+def _reach_box(rng, n):
+    """A box like Controller._reach's: v ± q̈max·τ within ±θ̇max (narrow to wide, some of no width)."""
+    v = rng.uniform(-3.3, 3.3, n)
+    step = rng.choice([0.0, 0.04, 0.3, 1.6], n, p=[0.1, 0.3, 0.3, 0.3])
+    return np.clip(v - step, -np.pi, np.pi), np.clip(v + step, -np.pi, np.pi)
+
+
+def _sides(x, lo, hi):
+    """The bound each joint is at, written out here: −1 lower (a box of no width too), +1 upper, 0 inside."""
+    return np.array([-1.0 if x[j] <= lo[j] else (1.0 if x[j] >= hi[j] else 0.0) for j in range(len(x))])
+
+
+def _mask(side):
+    """The result vector's held slot, written out here: bit j lower bound, bit 7 + j upper (NJ_MAX = 7)."""
+    return float(sum(2 ** j if s < 0 else (2 ** (7 + j) if s > 0 else 0) for j, s in enumerate(side)))
+
+
+def test_warm_starts_right_wrong_or_unusable_reach_the_enumerated_minimiser():
+    """Random pinned problems in reach boxes (test_smooth_law._hard_instance): started cold, from the
+    minimiser's own held set, from wrong held sets and points (outside the box too), and from a
+    non-finite point (which starts cold), the solve ends at the one minimiser."""
+    from test_smooth_law import _hard_instance
+
+    rng = np.random.default_rng(23)
+    pinned = []
+    for _ in range(8):
+        inst = _hard_instance(rng)
+        lo, hi = _reach_box(rng, 6)
+        ref = _by_enumeration(*inst, lo, hi)
+        assert ref is not None
+        starts = [None, (ref, _sides(ref, lo, hi)), (np.full(6, np.nan), np.zeros(6))]
+        starts += [(rng.uniform(-4.0, 4.0, 6), rng.integers(-1, 2, 6).astype(float)) for _ in range(4)]
+        starts.append((ref, -_sides(ref, lo, hi)))  # every held joint on its other bound
+        for warm in starts:
+            x, _, _ = laws.weighted_solve(*inst, lo, hi, warm=warm)
+            assert np.all(x >= lo) and np.all(x <= hi)
+            np.testing.assert_allclose(x, ref, atol=1e-6, err_msg=str(warm))
+        pinned.append(int(np.sum((ref <= lo) | (ref >= hi))))
+    assert min(pinned) >= 1 and max(pinned) >= 3  # the warm starts have held joints to get right
+
+
+def test_a_warm_start_at_the_minimiser_ends_after_its_one_check(monkeypatch):
+    """What the warm start is for: started from the minimiser and its held bounds, the solve takes one
+    Newton step (of length 0) and frees no joint, instead of the cold start's several."""
+    from test_smooth_law import _hard_instance
+
+    calls = []
+    newton = laws.newton_step
+    monkeypatch.setattr(laws, "newton_step", lambda *a: calls.append(1) or newton(*a))
+    rng = np.random.default_rng(29)
+    cold_counts = []
+    for _ in range(20):
+        inst = _hard_instance(rng)
+        lo, hi = _reach_box(rng, 6)
+        calls.clear()
+        x, _, _ = laws.weighted_solve(*inst, lo, hi)
+        cold_counts.append(len(calls))
+        calls.clear()
+        x_warm, _, _ = laws.weighted_solve(*inst, lo, hi, warm=(x, _sides(x, lo, hi)))
+        assert len(calls) == 1
+        np.testing.assert_allclose(x_warm, x, atol=1e-12)
+    assert max(cold_counts) >= 5
+
+
+def _projected_gradient_norm(x, args):
+    """|x − clip(x − ∇f/s, lo, hi)| with ∇f written out here (0 at the minimiser over the box)."""
+    _, g = _objective_and_gradient(x, *args[:7])
+    scale = max(1.0, np.abs(g).max())
+    return float(np.linalg.norm(x - np.clip(x - g / scale, args[7], args[8])))
+
+
+def test_both_backends_warm_started_along_the_benchmark_scenes_command_the_minimiser(monkeypatch):
+    """The Panda and the UR5 on the benchmark scene for 300 steps (the command accelerates, the reach
+    box binds every step, the warm start carries over): numpy and the compiled step agree to 1e-9, each
+    step's command is the cold solve of the problem the law built and meets its optimality conditions,
+    and the result's held slot marks the joints at that box's bounds."""
+    from cobot_avoidance.controller import OUT_HELD
+
+    for name in ("panda", "ur5"):
+        robot, params = Robot.load(name), Params.preset("safe")
+        n = robot.nv
+        q0, target, obstacles = one_sphere_scene(robot)
+        ctrls = {b: Controller(robot, params, "I", backend=b) for b in ("numpy", "kernel")}
+        seen: list = []
+        solve = laws.weighted_solve
+        monkeypatch.setattr(laws, "weighted_solve", _spy(seen))
+        held_steps = 0
+        for k in range(300):
+            outs = {b: c.step(q0, target, obstacles).out.copy() for b, c in ctrls.items()}
+            args = seen[-1][0]
+            x_cold, _, _ = solve(*args)
+            for backend, out in outs.items():
+                x = out[OUT_QD_RAW:OUT_QD_RAW + n]
+                np.testing.assert_allclose(x, x_cold, atol=1e-9, err_msg=f"{name} {backend} step {k}")
+                assert _projected_gradient_norm(x, args) <= 1e-7, (name, backend, k)
+            np.testing.assert_allclose(outs["kernel"][:OUT_QD_RAW + n], outs["numpy"][:OUT_QD_RAW + n], atol=1e-9)
+            x = outs["numpy"][OUT_QD_RAW:OUT_QD_RAW + n]
+            assert outs["numpy"][OUT_HELD] == _mask(_sides(x, args[7], args[8]))
+            held_steps += outs["numpy"][OUT_HELD] != 0.0
+            x, m = outs["kernel"][OUT_QD_RAW:OUT_QD_RAW + n], int(outs["kernel"][OUT_HELD])
+            for j in range(n):  # the kernel's slot: its joints on the bounds of (to rounding) the same box
+                if (m >> j) & 1:
+                    assert abs(x[j] - args[7][j]) <= 1e-9, (name, k, j)
+                if (m >> (7 + j)) & 1:
+                    assert abs(x[j] - args[8][j]) <= 1e-9, (name, k, j)
+            assert m == 0 or outs["numpy"][OUT_HELD] != 0.0
+        monkeypatch.undo()
+        assert held_steps >= 250, name  # the box binds: the warm start has held joints to carry
+
+
+def test_a_wrong_warm_start_in_the_result_vector_still_gives_the_minimiser(monkeypatch):
+    """The previous result vector's qd_raw and held slots overwritten with nonsense (held on the wrong
+    bounds, a point far outside the box, NaN): both backends still command the minimiser (UR5: the
+    enumerated one; Panda: the cold solve, meeting the optimality conditions)."""
+    from cobot_avoidance.controller import OUT_HELD
+
+    rng = np.random.default_rng(31)
+    for name in ("ur5", "panda"):
+        robot, params = Robot.load(name), Params.preset("safe")
+        n = robot.nv
+        q0, target, obstacles = one_sphere_scene(robot)
+        solve = laws.weighted_solve
+        ctrls = {b: Controller(robot, params, "I", backend=b) for b in ("numpy", "kernel")}
+        for _ in range(60):  # a moving command: the box away from 0, joints held
+            for c in ctrls.values():
+                c.step(q0, target, obstacles)
+        last = ctrls["numpy"]._last.copy()
+        for trial in range(4):
+            wrong = last.copy()
+            wrong[OUT_QD_RAW:OUT_QD_RAW + n] = np.nan if trial == 3 else rng.uniform(-6.0, 6.0, n)
+            wrong[OUT_HELD] = np.nan if trial == 2 else _mask(rng.integers(-1, 2, n))
+            seen: list = []
+            monkeypatch.setattr(laws, "weighted_solve", _spy(seen))
+            raw = {}
+            for backend, c in ctrls.items():
+                c._last = wrong.copy()
+                raw[backend] = c.step(q0, target, obstacles).out[OUT_QD_RAW:OUT_QD_RAW + n].copy()
+            monkeypatch.undo()
+            args = seen[-1][0]
+            assert seen[-1][1]["warm"] is not None
+            ref = _by_enumeration(*args) if n == 6 else solve(*args)[0]
+            assert ref is not None
+            for backend, x in raw.items():
+                np.testing.assert_allclose(x, ref, atol=1e-7, err_msg=f"{name} {backend} trial {trial}")
+                assert _projected_gradient_norm(x, args) <= 1e-7

@@ -1203,6 +1203,7 @@ typedef struct {
     const double *link_r;                       /* ns */
     const double *last_qd, *last_qdd;           /* the previous result's command and its acceleration */
     const double *last_joint_limited;           /* ... and its joints the position limits changed (bits) */
+    const double *last_qd_raw, *last_held;      /* ... the law's command and its solve's held bounds (held_mask) */
     const double *qdd_max, *qddd_max;           /* nj each, inf: none */
     const double *joint_range;                  /* 3 nj: lower, upper [rad], braking deceleration [rad/s^2] */
     int mode, avoidance, relative, scale, law, limits, qdd_finite;
@@ -2521,27 +2522,74 @@ static int solve_iteration(const Rows *R, const double *J, int n, const double *
     return 1;
 }
 
+/* laws.held_sides: -1 where x is at its lower bound (a box of no width too), +1 at its upper, 0 inside. */
+static void held_sides(const double *x, int n, const Box *B, double *side)
+{
+    for (int j = 0; j < n; j++)
+        side[j] = x[j] <= B->lo[j] ? -1.0 : (x[j] >= B->hi[j] ? 1.0 : 0.0);
+}
+
+/* laws.held_mask: the sides as the result vector's `held` slot (bit j: lower bound, bit NJ_MAX + j: upper). */
+static double held_mask(const double *side, int n)
+{
+    double mask = 0.0;
+    for (int j = 0; j < n; j++)
+        mask += side[j] < 0.0 ? ldexp(1.0, j) : (side[j] > 0.0 ? ldexp(1.0, NJ_MAX + j) : 0.0);
+    return mask;
+}
+
+/* laws.mask_sides: the inverse of held_mask for n joints (a slot that is no such mask: none held). */
+static void mask_sides(double mask, int n, double *side)
+{
+    const long m = mask >= 0.0 && mask < ldexp(1.0, 2 * NJ_MAX) ? (long)mask : 0;
+    for (int j = 0; j < n; j++)
+        side[j] = (m >> j) & 1 ? -1.0 : ((m >> (NJ_MAX + j)) & 1 ? 1.0 : 0.0);
+}
+
+/* laws.warm_start: the previous step's solution x_prev clipped into the box, the joints it held (side
+ * -1: lower, +1: upper bound) on the same finite bound of this box, into x; 0 (x untouched: start cold)
+ * when x_prev (NULL: none) is not finite. */
+static int warm_start(const double *x_prev, const double *side, int n, const Box *B, double *x)
+{
+    if (x_prev == NULL)
+        return 0;
+    for (int j = 0; j < n; j++)
+        if (!isfinite(x_prev[j]))
+            return 0;
+    for (int j = 0; j < n; j++) {
+        x[j] = clip(x_prev[j], B, j);
+        if (side[j] < 0.0 && isfinite(B->lo[j]))
+            x[j] = B->lo[j];
+        if (side[j] > 0.0 && isfinite(B->hi[j]))
+            x[j] = B->hi[j];
+    }
+    return 1;
+}
+
 /*
  * laws.weighted_solve with the bounds lo <= q-dot <= hi: the minimiser of
  *   f = sum_eq w (A q - b)^2 + sum_one-sided w max(0, b - A q)^2 + ||J q - rhs||^2 + lam2 ||q||^2
- * by an active-set method on the joint bounds with Newton steps (solve_iteration), from the equalities'
- * and the task's minimiser clipped into the box, its clipped joints held. Writes q-dot; returns whether a
- * bound is active.
+ * by an active-set method on the joint bounds with Newton steps (solve_iteration), from the previous
+ * step's solution (warm_start: x_prev and the bounds it held, `side`; x_prev NULL: none) or else (cold)
+ * the equalities' and the task's minimiser clipped into the box, the joints at a bound held. Writes
+ * q-dot; returns whether a bound is active.
  */
 static int weighted_solve(const Rows *R, const double *J, int n, const double *rhs, double lam2, const Box *B,
-                          double *qd)
+                          const double *x_prev, const double *side, double *qd)
 {
     Stacked S;
     double f;
     int active[ROWS_MAX], none[NJ_MAX] = {0}, held[NJ_MAX], any = 0;
-    for (int k = 0; k < R->count; k++)
-        active[k] = !R->one_sided[k];
-    stacked_system(R, active, J, n, rhs, lam2, &S);
-    least_squares(&S, S.y, none, n, qd);
-    for (int j = 0; j < n; j++) {
-        qd[j] = clip(qd[j], B, j);
-        held[j] = qd[j] <= B->lo[j] || qd[j] >= B->hi[j];
+    if (!warm_start(x_prev, side, n, B, qd)) { /* cold */
+        for (int k = 0; k < R->count; k++)
+            active[k] = !R->one_sided[k];
+        stacked_system(R, active, J, n, rhs, lam2, &S);
+        least_squares(&S, S.y, none, n, qd);
+        for (int j = 0; j < n; j++)
+            qd[j] = clip(qd[j], B, j);
     }
+    for (int j = 0; j < n; j++)
+        held[j] = qd[j] <= B->lo[j] || qd[j] >= B->hi[j];
     f = objective(R, J, n, rhs, lam2, qd);
     for (int it = 0; it < NEWTON_ITERATIONS && solve_iteration(R, J, n, rhs, lam2, B, qd, held, &f); it++)
         ;
@@ -2711,15 +2759,17 @@ static void reach(const Step *st, int engaged, Box *B)
 }
 
 /* laws.SmoothLaw on the pairs closest_pair collected: CLIK alone while nothing is engaged and it is
- * within the speed limit; else the weighted solve of smooth_rows. Returns the largest a_v of the rows;
- * *bounded: a bound is active. */
-static double smooth_law(const Step *st, Strongest *h, double *qd, int *bounded)
+ * within the speed limit; else the weighted solve of smooth_rows, started from the previous step's
+ * (warm_start). Returns the largest a_v of the rows; *bounded: a bound is active; `held`: the bound each
+ * joint ended at (held_sides; 0 without the solve). */
+static double smooth_law(const Step *st, Strongest *h, double *qd, int *bounded, double *held)
 {
     const int nj = st->ch->nj;
     Rows R;
     Contact *engaged[SMOOTH_MAX_PAIRS];
     int order[SMOOTH_MAX_PAIRS], ne = kept_pairs(h, order), within = 1;
     memcpy(qd, st->task.qd, sizeof(double) * (size_t)nj);
+    memset(held, 0, sizeof(double) * NJ_MAX);
     *bounded = 0;
     for (int j = 0; j < nj; j++)
         within &= st->task.qd[j] >= -st->prm->qd_max && st->task.qd[j] <= st->prm->qd_max;
@@ -2731,8 +2781,11 @@ static double smooth_law(const Step *st, Strongest *h, double *qd, int *bounded)
     }
     double top = smooth_rows(st, engaged, ne, &R);
     Box B;
+    double side[NJ_MAX];
     reach(st, ne > 0, &B);
-    weighted_solve(&R, st->k.J, nj, st->task.xdot, st->task.lam2, &B, qd);
+    mask_sides(*st->last_held, nj, side);
+    weighted_solve(&R, st->k.J, nj, st->task.xdot, st->task.lam2, &B, st->last_qd_raw, side, qd);
+    held_sides(qd, nj, &B, held);
     for (int j = 0; j < nj; j++) /* the law's saturation: a joint at its speed limit */
         *bounded |= qd[j] <= -st->prm->qd_max || qd[j] >= st->prm->qd_max;
     return top;
@@ -3039,6 +3092,8 @@ static void fill_step(Step *st, const Plan *pl, double *const *ptr, const Py_ssi
     st->last_qd = ptr[A_LAST] + OUT_QD;
     st->last_qdd = ptr[A_LAST] + OUT_QDD;
     st->last_joint_limited = ptr[A_LAST] + OUT_JOINT_LIMITED;
+    st->last_qd_raw = ptr[A_LAST] + OUT_QD_RAW;
+    st->last_held = ptr[A_LAST] + OUT_HELD;
     st->qdd_max = pl->qdd_max;
     st->qddd_max = pl->qddd_max;
     st->joint_range = pl->joint_range;
@@ -3174,7 +3229,7 @@ static int sendable(const Step *st, double *qd, double *qd_raw, int *saturated)
 }
 
 /* The limits stages (limit, position_limit) on qd, then the result vector (pack and the stages' fields). */
-static void limits_and_pack(Step *st, double *qd, const double *qd_raw, const Contact *closest,
+static void limits_and_pack(Step *st, double *qd, const double *qd_raw, const double *held, const Contact *closest,
                             const Contact *law_closest, double a_v, int saturated, int nonfinite, double *out)
 {
     const int nj = st->ch->nj;
@@ -3190,6 +3245,7 @@ static void limits_and_pack(Step *st, double *qd, const double *qd_raw, const Co
     }
     out[OUT_LIMITED] = limited;
     out[OUT_JOINT_LIMITED] = bits;
+    out[OUT_HELD] = held_mask(held, nj);
     out[OUT_ENGAGED] = law_closest != NULL && !(a_v <= 0.0) ? (double)law_closest->obstacle : -1.0;
 }
 
@@ -3198,7 +3254,7 @@ static void step(Step *st, double *out)
 {
     Contact closest, extras[EXTRA_MAX]; /* the obstacle pair's contact; the environment's (floor, self) */
     Strongest heap;                     /* the smooth law's pairs */
-    double qd[NJ_MAX], qd_raw[NJ_MAX], a_v = 0.0, scale, gap;
+    double qd[NJ_MAX], qd_raw[NJ_MAX], held[NJ_MAX] = {0}, a_v = 0.0, scale, gap;
     int saturated = 0, nonfinite = obstacle_set_flags(st->obs);
     if (!finite_state(st)) {
         pack_nonfinite(out, nonfinite);
@@ -3213,13 +3269,13 @@ static void step(Step *st, double *out)
         iso_radius_bounds(st);
     const Contact *law_closest = law_contacts(st, &heap, &closest, extras);
     if (st->law == LAW_SMOOTH)
-        a_v = smooth_law(st, &heap, qd, &saturated);
+        a_v = smooth_law(st, &heap, qd, &saturated, held);
     else if (st->law == LAW_PAPER)
         a_v = paper_law(st, law_closest, qd);
     else /* laws.ClikLaw: the task alone */
         memcpy(qd, st->task.qd, sizeof(double) * (size_t)st->ch->nj);
     nonfinite |= sendable(st, qd, qd_raw, &saturated);
-    limits_and_pack(st, qd, qd_raw, &closest, law_closest, a_v, saturated, nonfinite, out);
+    limits_and_pack(st, qd, qd_raw, held, &closest, law_closest, a_v, saturated, nonfinite, out);
     out[OUT_SPEED_SCALE] = scale;
     out[OUT_SSM_GAP] = gap;
 }

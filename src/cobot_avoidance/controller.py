@@ -88,6 +88,7 @@ OUT_NONFINITE, OUT_STOP, OUT_CYCLE_TIME, OUT_OVERRUN = (_OFF[k][0] for k in ("no
                                                                                "overrun"))
 OUT_SPEED_SCALE, OUT_SSM_GAP = _OFF["speed_scale"][0], _OFF["ssm_gap"][0]
 OUT_JOINT_LIMITED, OUT_ENGAGED = _OFF["joint_limited"][0], _OFF["engaged"][0]
+OUT_HELD = _OFF["held"][0]
 _BITS = 2.0 ** np.arange(layout.NJ_MAX)  # joint j's bit in the joint_limited slot
 
 
@@ -683,7 +684,7 @@ class Controller:
                                   lambda below: self._contacts(kin, obstacles, below, extra),
                                   lambda below: self._pairs(kin, obstacles, below, extra), task.damping, p.v_rep,
                                   p.r_min, self._region, p.eps, p.lambda_max, bounds, self._qdd_max, p.k_e, p.v_inf,
-                                  p.v_sup, self._delay, reach)
+                                  p.v_sup, self._delay, reach, self._warm())
         result = self.law.command(law_input)                            # law
         self.last_repulsion = result.repulsion
         qd = result.qd
@@ -703,6 +704,8 @@ class Controller:
         out[OUT_JOINT_LIMITED] = float(joint_limited @ _BITS[:self.nv]) if joint_limited.any() else 0.0
         out[OUT_SPEED_SCALE], out[OUT_SSM_GAP] = scale, gap
         out[OUT_ENGAGED] = -1 if result.activation <= 0.0 or law_closest is None else law_closest.obstacle
+        if result.held is not None:
+            out[OUT_HELD] = laws.held_mask(result.held)
 
     def _reaction_time(self) -> float:
         """T_r of eq. (1): one control period, the obstacle data's age and the stated sensor latency, in [s]."""
@@ -744,6 +747,11 @@ class Controller:
             return separation.NO_MONITOR
         return separation.monitor(np.array(dist), np.array(approach), np.array(people, dtype=bool),
                                   np.array(rows), pairs, qd, stop, reaction, p.ssm_margin)
+
+    def _warm(self) -> tuple[np.ndarray, np.ndarray]:
+        """The previous step's solve, where the smooth law's starts (laws.warm_start): its command
+        ``qd_raw`` [rad/s] and the bound each joint ended at (the ``held`` slot, laws.mask_sides)."""
+        return self._last[OUT_QD_RAW:OUT_QD_RAW + self.nv], laws.mask_sides(self._last[OUT_HELD], self.nv)
 
     def _reach(self, bounds: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray] | None:
         """The joint velocities [rad/s] reachable from the previous command within the reaction time τ

@@ -78,7 +78,7 @@ from .inverse import damped_pinv, damping_factor
 # by about 1/W of what it asks (1 %); SMOOTH_MAX_PAIRS, the most engaged pairs taken as rows;
 # NEWTON_ITERATIONS, NEWTON_TOL, ARMIJO and MIN_STEP of the solve; LSTSQ_RCOND of its least-squares
 # systems.
-from .layout import (ARMIJO, LSTSQ_RCOND, MIN_STEP, NEWTON_ITERATIONS, NEWTON_TOL, PRIORITY_WEIGHT, SELF_CODE,
+from .layout import (ARMIJO, LSTSQ_RCOND, MIN_STEP, NEWTON_ITERATIONS, NEWTON_TOL, NJ_MAX, PRIORITY_WEIGHT, SELF_CODE,
                      SMOOTH_MAX_PAIRS)
 
 #: Singular values below this are treated as zero in the exact null-space projectors.
@@ -147,6 +147,9 @@ class LawInput:
             time under the acceleration limits, q̇_prev ± q̈_max·delay, within ``bounds``, in [rad/s]
             (``None``: no acceleration limits). A law that chooses within it decides where the
             acceleration goes, rather than leaving it to the last stage's per-joint tracking.
+        warm: (q̇_prev, side) the previous step's solve, to start this one's from (:func:`warm_start`):
+            its command q̇_prev in [rad/s] (the previous ``qd_raw``) and the bound each joint ended at
+            (``LawOutput.held``); ``None``: start cold. Only the path to the minimiser depends on it.
         qdd_max: The joints' acceleration limits, in [rad/s²] (``inf``: none), for feedback terms
             shaped to what the joints can brake (:func:`limits.shaped_gain`).
         delay: How long those terms plan to coast before their braking acts, in [s]
@@ -174,6 +177,7 @@ class LawInput:
     v_sup: float = 0.5
     delay: float = 0.0
     reach: tuple[np.ndarray, np.ndarray] | None = None
+    warm: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)
@@ -185,6 +189,7 @@ class LawOutput:
     activation: float
     repulsion: np.ndarray
     bounded: bool = False  # a bound of LawInput.bounds is active (the law's saturation)
+    held: np.ndarray | None = None  # the smooth law's solve: the bound each joint ended at (held_sides)
 
 
 def mode_orientation_rows(mode: str, J: np.ndarray) -> np.ndarray:
@@ -577,9 +582,44 @@ def line_search(objective, x: np.ndarray, f: float, step: np.ndarray, grad: np.n
     return None
 
 
+def held_sides(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The bound each joint of x is at: −1 its lower bound lo, +1 its upper bound hi (a box of no width:
+    −1), 0 inside (the next step's :func:`warm_start`; the result vector's ``held`` slot, :func:`held_mask`)."""
+    return np.where(x <= lo, -1.0, np.where(x >= hi, 1.0, 0.0))
+
+
+def held_mask(side: np.ndarray) -> float:
+    """:func:`held_sides` as the result vector's ``held`` slot: bit j for joint j at its lower bound, bit
+    NJ_MAX + j at its upper (one float: the recording grows by one slot, not one per joint)."""
+    j = np.arange(len(side))
+    return float(np.sum(np.where(side < 0, 2.0 ** j, 0.0) + np.where(side > 0, 2.0 ** (NJ_MAX + j), 0.0)))
+
+
+def mask_sides(mask: float, n: int) -> np.ndarray:
+    """The inverse of :func:`held_mask` for ``n`` joints: −1, +1 or 0 per joint (a slot that is no such
+    mask, e.g. NaN: none held)."""
+    m = int(mask) if 0.0 <= mask < 2.0 ** (2 * NJ_MAX) else 0
+    return np.array([-1.0 if (m >> j) & 1 else (1.0 if (m >> (NJ_MAX + j)) & 1 else 0.0) for j in range(n)])
+
+
+def warm_start(lo: np.ndarray, hi: np.ndarray, warm: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray | None:
+    """The starting point of :func:`weighted_solve` from the previous step's solution (x_prev, side):
+    x_prev clipped into this box, and the joints that were held at a bound (side −1: lower, +1: upper,
+    :func:`held_sides`) put on the same (finite) bound of this box, so that, where the box only moved,
+    the active set starts as the previous step's ended. None (start cold) without a finite x_prev.
+    Any feasible start reaches the same minimiser: f is strictly convex over the box."""
+    if warm is None or not np.isfinite(warm[0]).all():
+        return None
+    x_prev, side = warm
+    x = np.clip(x_prev, lo, hi)
+    x = np.where((side < 0) & np.isfinite(lo), lo, x)
+    return np.where((side > 0) & np.isfinite(hi), hi, x)
+
+
 def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.ndarray, J: np.ndarray,
                    task_rhs: np.ndarray, damping: float, lo: np.ndarray | None = None,
-                   hi: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, bool]:
+                   hi: np.ndarray | None = None,
+                   warm: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, bool]:
     """q̇ minimising f = Σ_eq w_k (A_k q̇ − b_k)² + Σ_ineq w_k max(0, b_k − A_k q̇)² + ‖J q̇ − task_rhs‖²
     + λ²‖q̇‖² subject to lo <= q̇ <= hi (per joint), its repulsive part, and whether a bound is active.
 
@@ -598,9 +638,13 @@ def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.nd
     ill-conditioned, must not keep the held joints from being freed) the held joint
     whose gradient points most into the box is freed (:func:`release`), and when there is none x is the
     minimiser. (A projected Newton method, which this replaced, can stall where the projection turns its
-    step uphill, and then returned a command far from the minimiser.) The repulsive part, for diagnostics,
-    is the unconstrained solution with the task's target set to zero for the final rows. The compiled
-    step mirrors each of these functions.
+    step uphill, and then returned a command far from the minimiser.) With ``warm`` (the previous step's
+    solution and the bounds its joints ended at) the method starts from there instead (:func:`warm_start`):
+    where the box moved and the held joints stayed, it then ends after one Newton step and its check,
+    rather than freeing the joints one by one from the clipped start (two iterations each). The start
+    changes only the path: the minimiser is unique. The repulsive part, for diagnostics, is the
+    unconstrained solution with the task's target set to zero for the final rows. The compiled step
+    mirrors each of these functions.
     """
     n = J.shape[1]
     lo = np.full(n, -np.inf) if lo is None else lo
@@ -610,7 +654,9 @@ def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.nd
     def objective(x: np.ndarray) -> float:
         return _objective(x, A, b, w, one_sided, J, task_rhs, damping)
 
-    x = np.clip(least_squares(*stacked_system(A, b, w, eq, J, task_rhs, damping)), lo, hi)
+    x = warm_start(lo, hi, warm)
+    if x is None:  # cold: the minimiser of the equality rows and the task, clipped into the box
+        x = np.clip(least_squares(*stacked_system(A, b, w, eq, J, task_rhs, damping)), lo, hi)
     f = objective(x)
     held = (x <= lo) | (x >= hi)
     for _ in range(NEWTON_ITERATIONS):
@@ -666,9 +712,10 @@ class SmoothLaw(Law):
             return LawOutput(inp.qd_task, 0.0, np.zeros_like(inp.qd_task))  # CLIK alone, within the limits
         A, b, w, one_sided = smooth_rows(inp, engaged)
         box = inp.reach if engaged and inp.reach is not None else (lo, hi)
-        qd, qd_rep, _ = weighted_solve(A, b, w, one_sided, inp.J, inp.task_rhs, inp.damping, *box)
+        qd, qd_rep, _ = weighted_solve(A, b, w, one_sided, inp.J, inp.task_rhs, inp.damping, *box, warm=inp.warm)
         bounded = lo is not None and bool(np.any((qd <= lo) | (qd >= hi)))  # at the speed limit
-        return LawOutput(qd, max((k.activation for k in engaged), default=0.0), qd_rep, bounded)
+        held = None if box[0] is None else held_sides(qd, *box)
+        return LawOutput(qd, max((k.activation for k in engaged), default=0.0), qd_rep, bounded, held)
 
 
 class ClikLaw(Law):

@@ -50,6 +50,8 @@ FIELDS: tuple[tuple[str, int], ...] = (
     ("joint_limited", 1),    # bit j set: the position limits changed joint j's command (limits.position_limit)
     ("engaged", 1),          # Contact.obstacle of the law's closest pair when it acted (a_v > 0): an obstacle
                              # index, FLOOR_CODE or SELF_CODE - k (environment.py); -1: nothing engaged
+    ("held", 1),             # the smooth law's solve: bit j set: joint j ended at the lower bound of its box, bit
+                             # NJ_MAX + j: at the upper (laws.held_mask; the next step's solve starts there)
 )
 
 
