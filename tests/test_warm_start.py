@@ -73,6 +73,20 @@ def test_a_free_joint_on_its_bound_that_the_step_would_leave_is_held_and_the_sol
     np.testing.assert_allclose(x, ref, atol=1e-9)
 
 
+def test_two_joints_that_meet_their_bounds_in_one_step_are_both_held():
+    """min ‖q̇ − c‖² + λ²‖q̇‖² + w·max(0, b − (q̇₀ + q̇₁ + q̇₂/2))² over the box: the first Newton step
+    takes joints 0 and 1 to their upper bound π at the same fraction t = π/s of the step, and the second
+    ends a rounding error short of it (t·s ≠ π for most s); the next step, leaving that bound, had a
+    feasible fraction of ~1e-16, no line-search point decreased f, and the solve stopped with joint 2
+    half-way (1282 of these 2000 b values did). Both joints must end held and joint 2 at its minimiser."""
+    A, w, one = np.array([[1.0, 1.0, 0.5]]), np.array([1e4]), np.array([True])
+    J, lo, c, lam2 = np.eye(3), np.array([-np.pi, -np.pi, -10.0]), np.array([0.0, 0.0, 0.3]), 1e-6
+    for b in 6.0 + 0.0017 * np.arange(0, 2000, 40):
+        args = (A, np.array([b]), w, one, J, c, lam2, lo, -lo)
+        x, _, _ = laws.weighted_solve(*args)
+        np.testing.assert_allclose(x, _by_enumeration(*args), atol=1e-9, err_msg=f"b = {b}")
+
+
 def test_both_backends_reach_the_minimiser_on_the_blocked_step_of_the_benchmark_scene(monkeypatch):
     """The same problem as the controller meets it, steps 104-110 of the UR5's safe benchmark scene:
     numpy and the compiled step each command the enumerated minimiser of the problem the law built."""

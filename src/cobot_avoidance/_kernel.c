@@ -2499,10 +2499,12 @@ static int solve_iteration(const Rows *R, const double *J, int n, const double *
     for (int j = 0; j < n; j++)
         top = fabs(step[j]) > top ? fabs(step[j]) : top;
     double t_max = top > NEWTON_TOL ? feasible_fraction(qd, step, n, B, &block) : 0.0;
-    if (top > NEWTON_TOL && block >= 0 && t_max == 0.0) { /* a free joint on its bound that the step would
-                                                             * leave: hold it (a step of length 0) */
+    if (top > NEWTON_TOL && block >= 0 && t_max * top <= NEWTON_TOL) { /* a free joint on its bound (to
+                                                                        * rounding) that the step would
+                                                                        * leave: hold it */
         qd[block] = step[block] > 0.0 ? B->hi[block] : B->lo[block];
         held[block] = 1;
+        *f = objective(R, J, n, rhs, lam2, qd);
         return 1;
     }
     if (top <= NEWTON_TOL || !line_search(R, J, n, rhs, lam2, B, step, grad, t_max, qd, f, &t)) {

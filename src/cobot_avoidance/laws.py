@@ -632,13 +632,15 @@ def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.nd
     :func:`newton_step`), as far as the box allows (:func:`feasible_fraction`), with an Armijo line
     search (:func:`line_search`; f decreases at every step, so it cannot cycle); a joint whose bound stops
     the full step is held there (also a free joint on its bound that the step would leave: a step of
-    length 0; without this the method stopped there, short of the minimiser, taking the blocked step for
-    optimality); when the free joints are optimal (step <= NEWTON_TOL, or no point of the
-    step decreases f: a step above the tolerance that is only rounding, where the rows' weights make M
-    ill-conditioned, must not keep the held joints from being freed) the held joint
-    whose gradient points most into the box is freed (:func:`release`), and when there is none x is the
-    minimiser. (A projected Newton method, which this replaced, can stall where the projection turns its
-    step uphill, and then returned a command far from the minimiser.) With ``warm`` (the previous step's
+    length 0, or one that moves no joint by more than NEWTON_TOL before that bound — two joints that met
+    their bounds in one step leave the second a rounding error short of it; without this the method
+    stopped there, short of the minimiser, taking the blocked step for optimality); when the free
+    joints are optimal (step <= NEWTON_TOL, or no point of the step decreases f: a step above the
+    tolerance that is only rounding, where the rows' weights make M ill-conditioned, must not keep the
+    held joints from being freed) the held joint whose gradient points most into the box is freed
+    (:func:`release`), and when there is none x is the minimiser. (A projected Newton method, which
+    this replaced, can stall where the projection turns its step uphill, and then returned a command
+    far from the minimiser.) With ``warm`` (the previous step's
     solution and the bounds its joints ended at) the method starts from there instead (:func:`warm_start`):
     where the box moved and the held joints stayed, it then ends after one Newton step and its check,
     rather than freeing the joints one by one from the clipped start (two iterations each). The start
@@ -665,9 +667,11 @@ def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.nd
         found = None
         if np.abs(step).max(initial=0.0) > NEWTON_TOL:
             t_max, block = feasible_fraction(x, step, lo, hi)
-            if block >= 0 and t_max == 0.0:  # a free joint on its bound that the step would leave: hold it
+            if block >= 0 and t_max * np.abs(step).max() <= NEWTON_TOL:  # a free joint on its bound (to
+                # rounding: two joints met their bounds in one step) that the step would leave: hold it
                 x[block] = hi[block] if step[block] > 0.0 else lo[block]
                 held[block] = True
+                f = objective(x)
                 continue
             found = line_search(objective, x, f, step, grad, t_max, lo, hi)
         if found is None:  # the free joints are optimal (no step, or none that decreases f)
