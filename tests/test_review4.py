@@ -175,22 +175,61 @@ def _spinning_panda():
 
 @pytest.mark.xfail(strict=True, reason="review4 defect 1: the warm start keeps the Panda's self-motion")
 def test_the_pandas_warm_started_command_is_the_cold_solve_when_no_row_is_active(monkeypatch):
-    """Every step's command is the cold solve of the problem the law built (the claim: the start changes
-    only the path), over 0.2 s from the spinning state. Got: 0.075 rad/s (the reach box's width) apart
-    from the first step on; the warm-started arm keeps joint 0 at π rad/s for the whole 0.2 s (and
-    ~12 rad/s summed over its joints), where the cold start brakes it at the reach rate."""
+    """Every step's command, of both backends (fed the same q), is the cold solve of the problem the law
+    built (the claim: the start changes only the path), over 0.2 s from the spinning state. Got: 0.024
+    rad/s apart at the first step, up to 0.075 (the reach box's width) after."""
     seen: list = []
     solve = laws.weighted_solve
     monkeypatch.setattr(laws, "weighted_solve", lambda *a, **k: seen.append(a) or solve(*a, **k))
     c, target, obstacles, dt = _spinning_panda()
+    ck = Controller(c.robot, c.params, "I", backend="kernel")
+    ck._last = c._last.copy()
     q = _Q.copy()
     for k in range(200):
         out = c.step(q, target, obstacles).out
+        out_k = ck.step(q, target, obstacles).out
         assert seen, k
         x_cold, _, _ = solve(*seen[-1])
-        np.testing.assert_allclose(out[OUT_QD_RAW:OUT_QD_RAW + 7], x_cold, atol=1e-9, rtol=0, err_msg=f"step {k}")
+        for name, o in (("numpy", out), ("kernel", out_k)):
+            np.testing.assert_allclose(o[OUT_QD_RAW:OUT_QD_RAW + 7], x_cold, atol=1e-9, rtol=0,
+                                       err_msg=f"{name} step {k}")
         q = q + dt * out[OUT_QD:OUT_QD + 7]
         seen.clear()
+
+
+def _steps_to_rest(c, target, obstacles, dt, steps=1000) -> int | None:
+    """The first step whose command has max |q̇| < 0.01 rad/s (None: none within ``steps``)."""
+    q = _Q.copy()
+    for k in range(steps):
+        qd = c.step(q, target, obstacles).out[OUT_QD:OUT_QD + 7].copy()
+        if np.abs(qd).max() < 0.01:
+            return k
+        q = q + dt * qd
+    return None
+
+
+def test_the_spinning_panda_started_cold_comes_to_rest(monkeypatch):
+    """The rest asked of the next test is reachable from that state: with laws.warm_start patched to
+    start cold (the solve as before 6ce77f9; numpy) the arm is at rest within 0.4 s."""
+    monkeypatch.setattr(laws, "warm_start", lambda lo, hi, warm: None)
+    k = _steps_to_rest(*_spinning_panda())
+    assert k is not None and k < 400, k
+
+
+@pytest.mark.xfail(strict=True, reason="review4 defect 1: the warm start keeps the Panda's self-motion")
+@pytest.mark.parametrize("backend", ["numpy", "kernel"])
+def test_the_panda_comes_to_rest_beside_a_still_sphere_when_its_task_is_met(backend):
+    """From the spinning state (task met, hold target, the sphere still, no row active), nothing asks
+    for motion and q̇ = 0 is a minimiser of every step's problem: the arm must come to rest (max |q̇| <
+    0.01 rad/s) within 1 s. The cold start (laws.warm_start patched to None, numpy) does at step 257
+    (0.26 s, 0.12 m from the sphere); so does a damping floor λ² >= 1e-6 in the solve. Got: warm-started,
+    neither backend is at rest after 4 s: joint 0 swings between ±1.5 rad at up to π rad/s (31 rad of
+    joint travel), back to 0.047 m from the still sphere, activation 1."""
+    c, target, obstacles, dt = _spinning_panda()
+    if backend == "kernel":
+        ck = Controller(c.robot, c.params, "I", backend="kernel")
+        ck._last, c = c._last.copy(), ck
+    assert _steps_to_rest(c, target, obstacles, dt) is not None
 
 
 # --- defect 2: a start within NEWTON_TOL of the minimiser is returned as it is ----------------------
