@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 
 from cobot_avoidance import Controller, Obstacles, Params, Robot, laws
-from cobot_avoidance.controller import OUT_HELD, OUT_QD, OUT_QD_RAW, OUT_QDD
+from cobot_avoidance.controller import OUT_CYCLE_TIME, OUT_HELD, OUT_OVERRUN, OUT_QD, OUT_QD_RAW, OUT_QDD
 from cobot_avoidance.layout import NEWTON_ITERATIONS, NJ_MAX
 from test_smooth_law import _by_enumeration, _hard_instance, _objective_and_gradient
 from test_warm_start import one_sphere_scene
@@ -253,3 +253,26 @@ def test_a_warm_start_a_rounding_error_off_the_minimiser_ends_on_it():
         off = np.where(side == 0, rng.choice([-1.0, 1.0], 6) * 8e-10, 0.0)
         x, _, _ = laws.weighted_solve(*inst, lo, hi, warm=(ref + off, side))
         np.testing.assert_allclose(x, ref, atol=1e-12, rtol=0, err_msg=f"trial {trial}")
+
+
+def test_a_reset_controller_carries_no_warm_start_into_its_next_run():
+    """A controller that ran (spinning Panda state: held bounds and a fast qd_raw in its last result)
+    and was reset then steps the benchmark scene exactly as a new controller does, both backends: the
+    warm start does not leak from one run into the next."""
+    for backend in ("numpy", "kernel"):
+        used, target, obstacles, dt = _spinning_panda()
+        if backend == "kernel":
+            ck = Controller(used.robot, used.params, "I", backend="kernel")
+            ck._last, used = used._last.copy(), ck
+        q = _Q.copy()
+        for _ in range(30):
+            q = q + dt * used.step(q, target, obstacles).out[OUT_QD:OUT_QD + 7]
+        assert used._last[OUT_HELD] != 0.0  # (something to leak)
+        used.reset()
+        fresh = Controller(used.robot, used.params, "I", backend=backend)
+        q0, target0, obstacles0 = one_sphere_scene(used.robot)
+        for k in range(20):
+            a, b = used.step(q0, target0, obstacles0).out, fresh.step(q0, target0, obstacles0).out
+            keep = np.ones(len(a), bool)
+            keep[[OUT_CYCLE_TIME, OUT_OVERRUN]] = False  # (wall time)
+            np.testing.assert_array_equal(a[keep], b[keep], err_msg=f"{backend} step {k}")
