@@ -621,6 +621,8 @@ def _projected_gradient(args, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(projected ½∇f, ½∇f) at x of the bounded convex problem laws.weighted_solve was given (``args``),
     written out here from its rows: zero where x is optimal (the first-order conditions)."""
     A, b, w, one_sided, J, rhs, damping, lo, hi = args
+    if J.shape[1] > J.shape[0]:  # the solve's least damping on a redundant arm (laws.solve_damping)
+        damping = max(damping, layout.REDUNDANT_DAMPING)
     r = A @ x - b
     r = np.where(one_sided, np.minimum(r, 0.0), r)
     grad = A.T @ (w * r) + J.T @ (J @ x - rhs) + damping * x

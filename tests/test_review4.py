@@ -6,8 +6,8 @@ the objective and gradient written out there (projected-gradient optimality); an
 that the start does not matter, the cold solve of the very same problem (the behaviour before the warm
 start), as tests/test_warm_start.py uses it.
 
-Two defects are written as failing tests (marked ``xfail(strict=True)`` so that the suite stays green
-and a fix turns them into XPASS failures that ask for the marker to be removed):
+Two defects were found, written as failing tests, and fixed (both backends: laws.solve_damping, the
+last Newton step taken in laws.weighted_solve); the tests now pass:
 
 * For a 7-joint arm (the Panda) the task term ‖J q̇ − t‖² has a null space and the safe law's damping
   λ² is 0 away from singularities, so with no row active f is *not* strictly convex: the set of
@@ -28,7 +28,7 @@ import pytest
 
 from cobot_avoidance import Controller, Obstacles, Params, Robot, laws
 from cobot_avoidance.controller import OUT_CYCLE_TIME, OUT_HELD, OUT_OVERRUN, OUT_QD, OUT_QD_RAW, OUT_QDD
-from cobot_avoidance.layout import NEWTON_ITERATIONS, NJ_MAX
+from cobot_avoidance.layout import NEWTON_ITERATIONS, NJ_MAX, REDUNDANT_DAMPING
 from test_smooth_law import _by_enumeration, _hard_instance, _objective_and_gradient
 from test_warm_start import one_sphere_scene
 
@@ -39,7 +39,11 @@ def _sides(x, lo, hi):
 
 
 def _projected_gradient(x, args):
-    """|x − clip(x − ∇f/s, lo, hi)| with ∇f written out in test_smooth_law (0 at a minimiser over the box)."""
+    """|x − clip(x − ∇f/s, lo, hi)| with ∇f written out in test_smooth_law (0 at a minimiser over the box),
+    f with the damping the solve uses: at least REDUNDANT_DAMPING on a redundant arm (the fix of defect 1)."""
+    args = list(args)
+    if args[4].shape[1] > args[4].shape[0]:
+        args[6] = max(args[6], REDUNDANT_DAMPING)
     _, g = _objective_and_gradient(x, *args[:7])
     scale = max(1.0, np.abs(g).max(), float(np.abs(2 * args[4].T @ args[5]).max()))
     return float(np.linalg.norm(x - np.clip(x - g / scale, args[7], args[8])))
@@ -136,15 +140,19 @@ def _redundant_problem():
     return args, v / np.abs(v).max()
 
 
-@pytest.mark.xfail(strict=True, reason="review4 defect 1: the minimiser is not unique for 7 joints with λ = 0")
 def test_the_start_does_not_change_a_seven_joint_solve_without_damping():
+    """Without the fix both starts were minimisers of the undamped f (f = 0) 0.5 rad/s apart, the warm
+    one carrying the self-motion. With the solve's least damping λ² = REDUNDANT_DAMPING both are the one
+    minimiser, Jᵀ(J Jᵀ + λ² I)⁻¹ t (the row is inactive), by the normal equations here."""
     args, v = _redundant_problem()
     x_cold, _, _ = laws.weighted_solve(*args)
     x_warm, _, _ = laws.weighted_solve(*args, warm=(x_cold + 0.5 * v, np.zeros(7)))
-    f_cold, _ = _objective_and_gradient(x_cold, *args[:7])
-    f_warm, _ = _objective_and_gradient(x_warm, *args[:7])
-    assert f_cold < 1e-20 and f_warm < 1e-20  # both are minimisers (f = 0): the set is not a point
-    np.testing.assert_allclose(x_warm, x_cold, atol=1e-9, rtol=0)  # got 0.5 apart: the warm start's self-motion
+    J, t = args[4], args[5]
+    expected = J.T @ np.linalg.solve(J @ J.T + REDUNDANT_DAMPING * np.eye(6), t)
+    assert np.all(args[0] @ expected >= args[1])  # the one-sided row is inactive there
+    np.testing.assert_allclose(x_cold, expected, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(x_warm, x_cold, atol=1e-9, rtol=0)  # was 0.5 apart: the warm start's self-motion
+    assert abs(float(v @ x_cold)) < 1e-6  # no self-motion left
 
 
 # The Panda (safe preset, mode I, numpy) of the benchmark scene, with the sphere moved 0.2 m onto its
@@ -173,7 +181,6 @@ def _spinning_panda():
     return c, target, Obstacles.from_arrays(_P[None], None, 0.05), params.dt
 
 
-@pytest.mark.xfail(strict=True, reason="review4 defect 1: the warm start keeps the Panda's self-motion")
 def test_the_pandas_warm_started_command_is_the_cold_solve_when_no_row_is_active(monkeypatch):
     """Every step's command, of both backends (fed the same q), is the cold solve of the problem the law
     built (the claim: the start changes only the path), over 0.2 s from the spinning state. Got: 0.024
@@ -216,7 +223,6 @@ def test_the_spinning_panda_started_cold_comes_to_rest(monkeypatch):
     assert k is not None and k < 400, k
 
 
-@pytest.mark.xfail(strict=True, reason="review4 defect 1: the warm start keeps the Panda's self-motion")
 @pytest.mark.parametrize("backend", ["numpy", "kernel"])
 def test_the_panda_comes_to_rest_beside_a_still_sphere_when_its_task_is_met(backend):
     """From the spinning state (task met, hold target, the sphere still, no row active), nothing asks
@@ -234,7 +240,6 @@ def test_the_panda_comes_to_rest_beside_a_still_sphere_when_its_task_is_met(back
 
 # --- defect 2: a start within NEWTON_TOL of the minimiser is returned as it is ----------------------
 
-@pytest.mark.xfail(strict=True, reason="review4 defect 2: the last Newton step (<= NEWTON_TOL) is not taken")
 def test_a_warm_start_a_rounding_error_off_the_minimiser_ends_on_it():
     """Pinned 6-joint problems: started from the enumerated minimiser with its held set but each free
     joint 8e-10 rad/s off, the solve should end on the minimiser to rounding, as the cold start does

@@ -12,6 +12,7 @@ import numpy as np
 
 from cobot_avoidance import Controller, Obstacles, Params, Robot, Target, laws
 from cobot_avoidance.controller import OUT_QD_RAW
+from cobot_avoidance.layout import REDUNDANT_DAMPING
 from test_smooth_law import _by_enumeration, _objective_and_gradient
 
 # The UR5 (safe preset, benchmarks/test_step_robots.py's scene) at its 108th step from rest: the
@@ -36,6 +37,16 @@ _LO = np.array([1.5943685057064108, -3.047, 1.2925352371137486, -1.8049022755200
                 1.3788732330827327])
 _HI = np.array([np.pi, -1.2429999999999999, np.pi, 1.4750977244799872, 1.5151255051920058, np.pi])
 BLOCKED = (_A, _b, np.full(4, 1e4), np.ones(4, bool), _J, np.zeros(6), 0.0, _LO, _HI)
+
+
+def _solved(args):
+    """weighted_solve's arguments with the damping it solves with: at least layout.REDUNDANT_DAMPING on a
+    redundant arm (more joints than task rows), where the task's own λ² may be 0 (the problem's definition,
+    laws.solve_damping; without it the minimiser is a whole segment of self-motions)."""
+    args = list(args)
+    if args[4].shape[1] > args[4].shape[0]:
+        args[6] = max(args[6], REDUNDANT_DAMPING)
+    return tuple(args)
 
 
 def one_sphere_scene(robot: Robot) -> tuple[np.ndarray, Target, Obstacles]:
@@ -174,6 +185,7 @@ def test_a_warm_start_at_the_minimiser_ends_after_its_one_check(monkeypatch):
 
 def _projected_gradient_norm(x, args):
     """|x − clip(x − ∇f/s, lo, hi)| with ∇f written out here (0 at the minimiser over the box)."""
+    args = _solved(args)
     _, g = _objective_and_gradient(x, *args[:7])
     scale = max(1.0, np.abs(g).max())
     return float(np.linalg.norm(x - np.clip(x - g / scale, args[7], args[8])))

@@ -2507,6 +2507,11 @@ static int solve_iteration(const Rows *R, const double *J, int n, const double *
         *f = objective(R, J, n, rhs, lam2, qd);
         return 1;
     }
+    if (top <= NEWTON_TOL) { /* the free joints' last step, within the tolerance: taken (laws.weighted_solve) */
+        for (int j = 0; j < n; j++)
+            qd[j] = clip(qd[j] + step[j], B, j);
+        *f = objective(R, J, n, rhs, lam2, qd);
+    }
     if (top <= NEWTON_TOL || !line_search(R, J, n, rhs, lam2, B, step, grad, t_max, qd, f, &t)) {
         /* the free joints are optimal (no step, or none that decreases f): free the held joint the
          * gradient pulls in */
@@ -2576,12 +2581,19 @@ static int warm_start(const double *x_prev, const double *side, int n, const Box
  * the equalities' and the task's minimiser clipped into the box, the joints at a bound held. Writes
  * q-dot; returns whether a bound is active.
  */
+/* laws.solve_damping: the task's lambda^2, at least REDUNDANT_DAMPING on a redundant arm (n > 6). */
+static double solve_damping(double lam2, int n)
+{
+    return n > 6 && lam2 < REDUNDANT_DAMPING ? REDUNDANT_DAMPING : lam2;
+}
+
 static int weighted_solve(const Rows *R, const double *J, int n, const double *rhs, double lam2, const Box *B,
                           const double *x_prev, const double *side, double *qd)
 {
     Stacked S;
     double f;
     int active[ROWS_MAX], none[NJ_MAX] = {0}, held[NJ_MAX], any = 0;
+    lam2 = solve_damping(lam2, n);
     if (!warm_start(x_prev, side, n, B, qd)) { /* cold */
         for (int k = 0; k < R->count; k++)
             active[k] = !R->one_sided[k];

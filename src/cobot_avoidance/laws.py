@@ -78,8 +78,8 @@ from .inverse import damped_pinv, damping_factor
 # by about 1/W of what it asks (1 %); SMOOTH_MAX_PAIRS, the most engaged pairs taken as rows;
 # NEWTON_ITERATIONS, NEWTON_TOL, ARMIJO and MIN_STEP of the solve; LSTSQ_RCOND of its least-squares
 # systems.
-from .layout import (ARMIJO, LSTSQ_RCOND, MIN_STEP, NEWTON_ITERATIONS, NEWTON_TOL, NJ_MAX, PRIORITY_WEIGHT, SELF_CODE,
-                     SMOOTH_MAX_PAIRS)
+from .layout import (ARMIJO, LSTSQ_RCOND, MIN_STEP, NEWTON_ITERATIONS, NEWTON_TOL, NJ_MAX, PRIORITY_WEIGHT,
+                     REDUNDANT_DAMPING, SELF_CODE, SMOOTH_MAX_PAIRS)
 
 #: Singular values below this are treated as zero in the exact null-space projectors.
 PROJECTOR_TOL = 1e-9
@@ -616,6 +616,13 @@ def warm_start(lo: np.ndarray, hi: np.ndarray, warm: tuple[np.ndarray, np.ndarra
     return np.where((side > 0) & np.isfinite(hi), hi, x)
 
 
+def solve_damping(damping: float, J: np.ndarray) -> float:
+    """λ² of :func:`weighted_solve`: the task's (eq. 4), at least :data:`~cobot_avoidance.layout.REDUNDANT_DAMPING`
+    on a redundant arm (more columns than rows in J), so that f is strictly convex and its minimiser over the
+    box unique: without it the self-motion the start carried was as good as any."""
+    return max(damping, REDUNDANT_DAMPING) if J.shape[1] > J.shape[0] else damping
+
+
 def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.ndarray, J: np.ndarray,
                    task_rhs: np.ndarray, damping: float, lo: np.ndarray | None = None,
                    hi: np.ndarray | None = None,
@@ -653,6 +660,8 @@ def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.nd
     hi = np.full(n, np.inf) if hi is None else hi
     eq = ~one_sided
 
+    damping = solve_damping(damping, J)
+
     def objective(x: np.ndarray) -> float:
         return _objective(x, A, b, w, one_sided, J, task_rhs, damping)
 
@@ -674,6 +683,10 @@ def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.nd
                 f = objective(x)
                 continue
             found = line_search(objective, x, f, step, grad, t_max, lo, hi)
+        else:  # the free joints' last step, within the tolerance: taken, so that the result is the
+            # minimiser to rounding whatever the start (a warm start within NEWTON_TOL of it ended there)
+            x = np.clip(x + step, lo, hi)
+            f = objective(x)
         if found is None:  # the free joints are optimal (no step, or none that decreases f)
             joint = release(held, x, grad, lo, hi)
             if joint < 0:

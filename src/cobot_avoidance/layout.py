@@ -125,6 +125,12 @@ MIN_STEP = 1.0 / 2**30
 #: The smooth law's least-squares systems: singular values below this fraction of the largest are
 #: left out (the minimum-norm solution where the system is singular).
 LSTSQ_RCOND = 1e-6
+#: The least damping λ² of the smooth law's solve on a redundant arm (more joints than the 6 task rows),
+#: in [(m/s)² per (rad/s)²]: without it f is flat along the task's null space wherever no row acts, the
+#: minimiser is not unique and the solve's start chose the self-motion (a warm-started Panda kept
+#: swinging at full joint speed). λ = 3.2e-3 keeps the term above LSTSQ_RCOND's cut-off for rows of
+#: weight PRIORITY_WEIGHT; its bias on the task's velocity is λ²/σ² (1e-3 at σ = 0.1).
+REDUNDANT_DAMPING = 1e-5
 #: Share of a direction's acceleration capacity that one feedback term may plan to use for braking
 #: (the capacity is shared between the task and the repulsion rows), :mod:`cobot_avoidance.limits`.
 BRAKING_SHARE = 0.5
@@ -160,7 +166,8 @@ SIZE = sum(size for _, size in FIELDS)
 KERNEL_CONSTANTS: tuple[str, ...] = ("DIRECTION_EPS", "DROP_RCOND", "RHO_BLOCKED", "MOBILITY_TIE", "DEGENERATE_LENGTH2",
                                      "PARALLEL_TOL", "BOX_TIE", "BOX_FACE_TIE", "PRIORITY_WEIGHT", "SMOOTH_MAX_PAIRS",
                                      "NEWTON_ITERATIONS", "NEWTON_TOL", "ARMIJO", "MIN_STEP", "LSTSQ_RCOND",
-                                     "BRAKING_SHARE", "LIMITED_TOL", "FLOOR_CODE", "SELF_CODE", "IMMOBILE_ROW",
+                                     "REDUNDANT_DAMPING", "BRAKING_SHARE", "LIMITED_TOL", "FLOOR_CODE", "SELF_CODE",
+                                     "IMMOBILE_ROW",
                                      "SELF_GAP_EPS", "SELF_PAIRS_MAX", "SSM_RANGE", "STILL_SPEED", "ISO_RADIUS_MAX",
                                      "WALKING_SPEED_M_S", "REACHING_SPEED_M_S", "REACH_DISTANCE_M")
 
