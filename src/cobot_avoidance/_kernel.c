@@ -382,6 +382,7 @@ typedef struct {
 
 typedef struct {
     double e[6], xdot[6], qd[NJ_MAX], sigma_min, lam2;
+    double ff[6]; /* x-dot_d, the reference's own twist within xdot */
 } TaskTerm;
 
 typedef struct {
@@ -597,9 +598,12 @@ static void task_term(const Kinematics *k, int nj, const double *p_d, const doub
     for (int i = 0; i < 3; i++)
         t->e[i] = p_d[i] - k->pee[i];
     orientation_error(k->Ree, R_d, t->e + 3);
+    for (int i = 0; i < 3; i++) {
+        t->ff[i] = v_d[i];
+        t->ff[3 + i] = w_d[i];
+    }
     if (shape) {
-        double ff[6] = {v_d[0], v_d[1], v_d[2], w_d[0], w_d[1], w_d[2]};
-        shaped_task_rhs(t->e, ff, prm->k_e, k->J, nj, qdd_max, qdd_finite, delay, t->xdot);
+        shaped_task_rhs(t->e, t->ff, prm->k_e, k->J, nj, qdd_max, qdd_finite, delay, t->xdot);
     } else {
         for (int i = 0; i < 3; i++) {
             t->xdot[i] = v_d[i] + prm->k_e * t->e[i];
@@ -1440,8 +1444,10 @@ static void separation(Step *st, int nonfinite, double *scale, double *gap)
     *scale = st->ssm == SSM_SCALE ? s : (double)(s >= 1.0);
     if (!(*scale < 1.0))
         return;
-    for (int i = 0; i < 6; i++)
+    for (int i = 0; i < 6; i++) {
         st->task.xdot[i] = *scale * st->task.xdot[i];
+        st->task.ff[i] = *scale * st->task.ff[i];
+    }
     for (int j = 0; j < st->ch->nj; j++)
         st->task.qd[j] = *scale * st->task.qd[j];
 }
@@ -2090,10 +2096,22 @@ static double yielded(const Contact *c, Contact *const *engaged, int ne)
     return 1.0 - a;
 }
 
+/* laws.yielding_task: the task's x-dot_d + K e with its feedback yielding to the obstacles pressing the
+ * arm, x-dot_d + (1 - a) K e, a the largest a_v of an obstacle's engaged pair (obstacle >= 0). */
+static void yielding_task(const Step *st, Contact *const *engaged, int ne, double *rhs)
+{
+    double a = 0.0;
+    for (int i = 0; i < ne; i++)
+        if (engaged[i]->obstacle >= 0 && engaged[i]->activation > a)
+            a = engaged[i]->activation;
+    for (int i = 0; i < 6; i++)
+        rhs[i] = a > 0.0 ? st->task.ff[i] + (1.0 - a) * (st->task.xdot[i] - st->task.ff[i]) : st->task.xdot[i];
+}
+
 /* laws.smooth_rows: each engaged pair's one-sided repulsion row (and its escape row where blocked),
  * weighted W a_v, the environment's margins yielding to the obstacles' (yielded), then the mode's
- * rotation rows (equalities, weight W max a_v). Returns max a_v. */
-static double smooth_rows(const Step *st, Contact *const *engaged, int ne, Rows *R)
+ * rotation rows (equalities, weight W max a_v, targets the yielding task's `rhs`). Returns max a_v. */
+static double smooth_rows(const Step *st, Contact *const *engaged, int ne, const double *rhs, Rows *R)
 {
     const int nj = st->ch->nj, held = st->mode == 1 ? 0 : (st->mode == 2 ? 2 : 3);
     double top = 0.0;
@@ -2112,7 +2130,7 @@ static double smooth_rows(const Step *st, Contact *const *engaged, int ne, Rows 
     }
     for (int i = 0; i < held && ne > 0; i++, R->count++) {
         memcpy(R->A[R->count], st->k.J + (3 + i) * nj, sizeof(double) * (size_t)nj);
-        R->b[R->count] = st->task.xdot[3 + i];
+        R->b[R->count] = rhs[3 + i];
         R->w[R->count] = PRIORITY_WEIGHT * top;
         R->one_sided[R->count] = 0;
     }
@@ -2498,6 +2516,14 @@ static int solve_iteration(const Rows *R, const double *J, int n, const double *
     for (int j = 0; j < n; j++)
         top = fabs(step[j]) > top ? fabs(step[j]) : top;
     double t_max = top > NEWTON_TOL ? feasible_fraction(qd, step, n, B, &block) : 0.0;
+    if (top > NEWTON_TOL && t_max * top <= NEWTON_TOL) { /* a free joint on its bound (two bounds met in
+                                                          * one step, within rounding) the step pushes
+                                                          * out: no step is left before it, hold it */
+        qd[block] = step[block] > 0.0 ? B->hi[block] : B->lo[block];
+        held[block] = 1;
+        *f = objective(R, J, n, rhs, lam2, qd);
+        return 1;
+    }
     if (top <= NEWTON_TOL || !line_search(R, J, n, rhs, lam2, B, step, grad, t_max, qd, f, &t)) {
         /* the free joints are optimal (no step, or none that decreases f): free the held joint the
          * gradient pulls in */
@@ -2723,10 +2749,12 @@ static double smooth_law(const Step *st, Strongest *h, double *qd, int *bounded)
         engaged[i] = &h->pool[order[i]];
         contact_direction(st, engaged[i]);
     }
-    double top = smooth_rows(st, engaged, ne, &R);
+    double rhs[6];
+    yielding_task(st, engaged, ne, rhs);
+    double top = smooth_rows(st, engaged, ne, rhs, &R);
     Box B;
     reach(st, ne > 0, &B);
-    weighted_solve(&R, st->k.J, nj, st->task.xdot, st->task.lam2, &B, qd);
+    weighted_solve(&R, st->k.J, nj, rhs, st->task.lam2, &B, qd);
     for (int j = 0; j < nj; j++) /* the law's saturation: a joint at its speed limit */
         *bounded |= qd[j] <= -st->prm->qd_max || qd[j] >= st->prm->qd_max;
     return top;

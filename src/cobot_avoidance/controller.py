@@ -310,6 +310,7 @@ class TaskTerm:
         qd: J*(ẋ_e + K e), in [rad/s].
         sigma_min: σ_min of J.
         damping: λ² used (eq. 4).
+        feedforward: ẋ_e, the reference's own twist within ``rhs``, in [m/s] and [rad/s].
     """
 
     error: np.ndarray
@@ -317,6 +318,7 @@ class TaskTerm:
     qd: np.ndarray
     sigma_min: float
     damping: float
+    feedforward: np.ndarray | None = None
 
 
 def task_term(kin: Kinematics, target: "Target", k_e: float, eps: float, lambda_max: float,
@@ -333,7 +335,7 @@ def task_term(kin: Kinematics, target: "Target", k_e: float, eps: float, lambda_
     else:
         rhs = limits.shaped_task_rhs(e, feedforward, k_e, kin.ee_jacobian, qdd_max, delay)
     inv = damped_pinv(kin.ee_jacobian, eps, lambda_max)
-    return TaskTerm(e, rhs, inv.matrix @ rhs, inv.sigma_min, inv.damping)
+    return TaskTerm(e, rhs, inv.matrix @ rhs, inv.sigma_min, inv.damping, feedforward)
 
 
 def obstacle_flags(obstacles: Obstacles) -> int:
@@ -669,7 +671,8 @@ class Controller:
             scale = watch.scale if p.ssm == "scale" else float(watch.scale >= 1.0)
             gap = watch.gap
             if scale < 1.0:
-                task = TaskTerm(task.error, scale * task.rhs, scale * task.qd, task.sigma_min, task.damping)
+                task = TaskTerm(task.error, scale * task.rhs, scale * task.qd, task.sigma_min, task.damping,
+                                scale * task.feedforward)
         pair = closest_pair(kin.points, self._seg_a, self._seg_b, self._movable, obstacles,
                             self._link_r_or_none)                        # closest_pair
         closest = None if pair is None else self._contact(kin, obstacles, pair.segment, pair.obstacle,
@@ -683,7 +686,7 @@ class Controller:
                                   lambda below: self._contacts(kin, obstacles, below, extra),
                                   lambda below: self._pairs(kin, obstacles, below, extra), task.damping, p.v_rep,
                                   p.r_min, self._region, p.eps, p.lambda_max, bounds, self._qdd_max, p.k_e, p.v_inf,
-                                  p.v_sup, self._delay, reach)
+                                  p.v_sup, self._delay, reach, task.feedforward)
         result = self.law.command(law_input)                            # law
         self.last_repulsion = result.repulsion
         qd = result.qd

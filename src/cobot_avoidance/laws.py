@@ -147,6 +147,8 @@ class LawInput:
             time under the acceleration limits, q̇_prev ± q̈_max·delay, within ``bounds``, in [rad/s]
             (``None``: no acceleration limits). A law that chooses within it decides where the
             acceleration goes, rather than leaving it to the last stage's per-joint tracking.
+        task_feedforward: ẋ_e, the reference's own twist within ``task_rhs`` (its feedback K e is the
+            rest), in [m/s] and [rad/s]; ``None``: taken as zero.
         qdd_max: The joints' acceleration limits, in [rad/s²] (``inf``: none), for feedback terms
             shaped to what the joints can brake (:func:`limits.shaped_gain`).
         delay: How long those terms plan to coast before their braking acts, in [s]
@@ -174,6 +176,7 @@ class LawInput:
     v_sup: float = 0.5
     delay: float = 0.0
     reach: tuple[np.ndarray, np.ndarray] | None = None
+    task_feedforward: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -457,6 +460,21 @@ def yielded(engaged: Sequence[Contact]) -> list[Contact]:
     return out
 
 
+def yielding_task(inp: LawInput, engaged: Sequence[Contact]) -> np.ndarray:
+    """The task's ẋ_e + K e with its feedback yielding to the obstacles pressing the arm, in [m/s] and
+    [rad/s]: ẋ_e + (1 − a) K e, a the largest activation a_v of an obstacle's engaged pair (the floor's
+    and the self pairs' do not count). The reference's own motion ẋ_e goes on (the damper rows keep it
+    from the obstacle); the recovery of the error an obstacle pushed in waits until the obstacle
+    leaves: within r_min of a limb (a_v = 1) the arm stays where it was pushed instead of pressing back
+    towards it (on a hold task it comes to rest when the limb stops), and between r_min and r it
+    recovers at (1 − a) of the CLIK rate. Continuous in the state, as a_v is."""
+    a = max((c.activation for c in engaged if c.obstacle >= 0), default=0.0)
+    if a <= 0.0:
+        return inp.task_rhs
+    ff = np.zeros_like(inp.task_rhs) if inp.task_feedforward is None else inp.task_feedforward
+    return ff + (1.0 - a) * (inp.task_rhs - ff)
+
+
 def smooth_rows(inp: LawInput, engaged: Sequence[Contact]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The weighted rows of the smooth law: (A, b, w, one_sided) with rows A (K, n), targets b (K,),
     weights w (K,) and which rows are inequalities A_k q̇ >= b_k: the repulsion row of every engaged
@@ -591,7 +609,9 @@ def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.nd
     free joints with the one-sided rows violated at x counted as equalities (:func:`stacked_system`,
     :func:`newton_step`), as far as the box allows (:func:`feasible_fraction`), with an Armijo line
     search (:func:`line_search`; f decreases at every step, so it cannot cycle); a joint whose bound stops
-    the full step is held there; when the free joints are optimal (step <= NEWTON_TOL, or no point of the
+    the full step is held there (and a free joint already on its bound that the step would push out —
+    two joints reach their bounds in one step, so that less than NEWTON_TOL of the step is left before
+    its bound — is held before any search); when the free joints are optimal (step <= NEWTON_TOL, or no point of the
     step decreases f: a step above the tolerance that is only rounding, where the rows' weights make M
     ill-conditioned, must not keep the held joints from being freed) the held joint
     whose gradient points most into the box is freed (:func:`release`), and when there is none x is the
@@ -617,6 +637,12 @@ def weighted_solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, one_sided: np.nd
         found = None
         if np.abs(step).max(initial=0.0) > NEWTON_TOL:
             t_max, block = feasible_fraction(x, step, lo, hi)
+            if t_max * np.abs(step).max() <= NEWTON_TOL:  # a free joint on its bound (two bounds met in one
+                # step, within rounding) that the step pushes out: no step is left before it, hold it
+                x[block] = hi[block] if step[block] > 0.0 else lo[block]
+                held[block] = True
+                f = objective(x)
+                continue
             found = line_search(objective, x, f, step, grad, t_max, lo, hi)
         if found is None:  # the free joints are optimal (no step, or none that decreases f)
             joint = release(held, x, grad, lo, hi)
@@ -658,6 +684,8 @@ class SmoothLaw(Law):
         lo, hi = inp.bounds if inp.bounds is not None else (None, None)
         if not engaged and (lo is None or np.all((inp.qd_task >= lo) & (inp.qd_task <= hi))):
             return LawOutput(inp.qd_task, 0.0, np.zeros_like(inp.qd_task))  # CLIK alone, within the limits
+        if engaged:
+            inp = replace(inp, task_rhs=yielding_task(inp, engaged))
         A, b, w, one_sided = smooth_rows(inp, engaged)
         box = inp.reach if engaged and inp.reach is not None else (lo, hi)
         qd, qd_rep, _ = weighted_solve(A, b, w, one_sided, inp.J, inp.task_rhs, inp.damping, *box)
