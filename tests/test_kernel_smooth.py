@@ -355,7 +355,8 @@ def _oracle_problem(q, target, obstacles_at, link_r, mode: str):
             top = max(top, a_v)
     J = ARM.ee_jacobian(q)
     p, _ = ARM.ee_pose(q)
-    rhs = np.concatenate([target.linear_velocity + SAFE.k_e * (target.position - p), np.zeros(3)])  # R_d = R
+    # the task's feedback yields to the obstacles' pairs by 1 - max a_v (laws.yielding_task); R_d = R
+    rhs = np.concatenate([target.linear_velocity + (1.0 - top) * SAFE.k_e * (target.position - p), np.zeros(3)])
     held = {"I": 0, "II": 2, "III": 3}[mode]
     for k in range(held):
         rows.append(J[3 + k])
@@ -384,9 +385,11 @@ def test_the_smooth_command_minimises_the_laws_problem(backend, mode, pull):
     link_r = ctrl._link_r
     up = np.array([0.0, 0.0, 1.0])
     fore = pts[SEGMENTS[FOREARM][0]] + 0.5 * (pts[SEGMENTS[FOREARM][1]] - pts[SEGMENTS[FOREARM][0]])
-    wrist = pts[SEGMENTS[5][0]] + 0.5 * (pts[SEGMENTS[5][1]] - pts[SEGMENTS[5][0]])
-    spheres = [(fore + up * (0.03 + link_r[FOREARM] + 0.07), 0.03),   # r_min < d = 0.07 < r_inf: 0 < a_v < 1
-               (wrist - np.array([0.0, 1.0, 0.0]) * (0.02 + link_r[5] + 0.03), 0.02)]  # d = 0.03 < r_min
+    # r_min < d < r_inf, 0 < a_v < 1 on every pair (a pair at a_v = 1 would stop the task's feedback:
+    # laws.yielding_task): one above the forearm's middle, one below it at 0.6 of its length
+    below = pts[SEGMENTS[FOREARM][0]] + 0.6 * (pts[SEGMENTS[FOREARM][1]] - pts[SEGMENTS[FOREARM][0]])
+    spheres = [(fore + up * (0.03 + link_r[FOREARM] + 0.07), 0.03),   # d = 0.07
+               (below - up * (0.02 + link_r[FOREARM] + 0.06), 0.02)]  # d = 0.06
     p, R = ARM.ee_pose(Q0)
     target = Target.hold(p + np.array([pull, 0.0, 0.0]), R)
     obstacles = Obstacles.from_arrays([c for c, _ in spheres], radii=[r for _, r in spheres])
@@ -451,13 +454,13 @@ def test_the_limits_stage_reaches_a_constant_target_in_the_minimum_time_within_t
 
 def test_a_safe_fixed_pose_run_is_the_same_on_both_backends(monkeypatch):
     """simulate(fixed-pose, safe preset, mode II) through the kernel and through numpy: the same
-    trajectory, step by step, to 1e-9. The speed limit is lowered to 1.5 rad/s so that the run engages
-    the law's speed bounds as well as its acceleration reach (at 2 rad/s it peaks at 1.83 rad/s)."""
+    trajectory, step by step, to 1e-9. The speed limit is lowered to 0.4 rad/s so that the run engages
+    the law's speed bounds as well as its acceleration reach (at θ̇max = π rad/s it peaks at 0.48 rad/s)."""
     import cobot_avoidance.simulate as simulate_module
     from cobot_avoidance.scenarios import load_scenario
 
     scenario = load_scenario("fixed-pose", preset="safe")
-    scenario = dataclasses.replace(scenario, params=dataclasses.replace(scenario.params, qd_max=1.5, **NO_ENVIRONMENT))
+    scenario = dataclasses.replace(scenario, params=dataclasses.replace(scenario.params, qd_max=0.4, **NO_ENVIRONMENT))
     runs = {}
     for backend in ("kernel", "numpy"):
         monkeypatch.setattr(simulate_module, "Controller", functools.partial(Controller, backend=backend))
