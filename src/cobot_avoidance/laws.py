@@ -39,7 +39,12 @@ and [m/s].
   whatever each joint lacked most (on the Panda in linear-path the law's rows held while the command
   sent broke them by up to 1 m/s, 6 cm into a still sphere). The floor's and the arm's own margins
   (d_hold = r_min) on a link shrink by the activation of the obstacles pressing that link
-  (:func:`yielded`), so that they do not hold it against a limb that comes on.
+  (:func:`yielded`), so that they do not hold it against a limb that comes on. The task's feedback
+  yields the same way (:func:`yielding_task`): ẋ_e + (1 − a) K e, a the largest obstacle activation,
+  so that an arm a limb pushed off its task does not press back towards the limb: within r_min of it a
+  hold task comes to rest when the limb stops, and recovers as the limb leaves (the reference's own
+  motion ẋ_e goes on; without this, in the stop test of issue 10 the arm swung about a still sphere
+  at up to 5 rad/s for a second, pulled back towards its pose).
 * ``"priority"`` (:class:`PriorityLaw`): every movable segment whose capsule has an obstacle within
   its region of influence contributes one repulsion row n_kᵀ J_0p,k q̇ = a_v,k v_rep (its normal
   direction d̂_o only, the tangential motion is left free); the rows are solved as a strict

@@ -1,0 +1,143 @@
+"""The safe law's task feedback yields to the obstacles pressing the arm (laws.yielding_task, issue 10's
+"an obstacle that stops inside the region leaves the arm at rest"): the task's right-hand side is
+ẋ_d + (1 − a) K e, a the largest activation a_v of an obstacle's engaged pair (the floor's and the self
+pairs' do not count).
+
+* the formula by hand, on contacts made up for it;
+* on both backends, where the repulsion rows are inactive, the command against one computed here in
+  closed form from tests/oracles.py (Pinocchio on a Data of its own, the paper's formulas): the damped
+  least squares of the yielded task, and no command at all within r_min of a still sphere;
+* a whole run: a sphere comes at the forearm and stops within r_min of it; the arm, pushed off its hold
+  pose, is at rest (‖q̇‖ ≤ 0.01 rad/s) 0.3 s after the sphere stops, on the lagging robot too.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from cobot_avoidance import Controller, Obstacles, Params, Robot, Target, laws
+from cobot_avoidance.layout import SELF_CODE
+from cobot_avoidance.response import RobotResponse
+from cobot_avoidance.scenarios import ObstacleSpec, Scenario
+from cobot_avoidance.simulate import simulate
+
+from oracles import SEGMENTS, Arm, activation, closest_on_segment, damping
+
+ROBOT = Robot.load("ur5")
+ARM = Arm(ROBOT)
+Q0 = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
+FOREARM = 4  # segment C1-D, horizontal at Q0
+#: The safe preset's law and capsule radii, without the floor and self pairs and without acceleration
+#: limits, so that the task's right-hand side is exactly ẋ_d + k_e e (eq. 11) and the law's command is
+#: the command sent.
+SAFE = dataclasses.replace(Params.preset("safe"), floor_height=None, self_clearance=False, qdd_max=None,
+                           qddd_max=None)
+
+pytestmark = pytest.mark.usefixtures("kernel_built")
+
+
+def _contact(obstacle: int, a: float) -> laws.Contact:
+    z = np.zeros(3)
+    return laws.Contact(FOREARM, obstacle, 0.06, z, z, np.zeros((3, 6)), np.array([0.0, 0.0, 1.0]), z, 0.0, 0.09, a)
+
+
+def _input(rhs: np.ndarray, feedforward: np.ndarray | None) -> laws.LawInput:
+    return laws.LawInput("I", np.eye(6), rhs, rhs, None, lambda d: [], lambda d: [], 0.0, 4.0, 0.05, 0.15, 0.05,
+                         0.05, task_feedforward=feedforward)
+
+
+def test_the_feedback_yields_by_the_strongest_obstacle_pair_and_the_reference_goes_on():
+    rhs = np.array([0.3, -0.2, 0.1, 0.05, 0.0, -0.1])
+    ff = np.array([0.1, 0.0, 0.0, 0.0, 0.02, 0.0])
+    inp = _input(rhs, ff)
+    floor, own = _contact(-1, 0.9), _contact(SELF_CODE - 2, 1.0)
+    # a = 0.6, the strongest obstacle pair's: the floor's 0.9 and the self pair's 1.0 do not count
+    got = laws.yielding_task(inp, [_contact(0, 0.3), floor, _contact(2, 0.6), own])
+    np.testing.assert_allclose(got, ff + 0.4 * (rhs - ff), rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(laws.yielding_task(inp, [floor, own]), rhs)  # no obstacle: unchanged
+    np.testing.assert_allclose(laws.yielding_task(inp, [_contact(1, 1.0)]), ff, rtol=0, atol=1e-15)  # a = 1
+    # without a feedforward (a law input built by hand) the whole right-hand side is feedback
+    np.testing.assert_allclose(laws.yielding_task(_input(rhs, None), [_contact(0, 0.25)]), 0.75 * rhs, atol=1e-15)
+
+
+def _sphere_above_forearm(d: float, radius: float = 0.03) -> tuple[np.ndarray, float]:
+    """A still sphere above the forearm's middle with its surface d [m] from the forearm's capsule."""
+    pts = ARM.points(Q0)
+    a, b = pts[SEGMENTS[FOREARM][0]], pts[SEGMENTS[FOREARM][1]]
+    link_r = Controller(ROBOT, SAFE, "I", backend="numpy")._link_r
+    return 0.5 * (a + b) + np.array([0.0, 0.0, 1.0]) * (radius + link_r[FOREARM] + d), radius
+
+
+def _activation(centre: np.ndarray, radius: float) -> float:
+    """The largest a_v over the movable segments (eq. 13, r = r_inf for a still obstacle), by the oracle."""
+    pts = ARM.points(Q0)
+    link_r = Controller(ROBOT, SAFE, "I", backend="numpy")._link_r
+    best = 0.0
+    for s, (i, j, joint) in enumerate(SEGMENTS):
+        if joint:
+            p_r, _ = closest_on_segment(pts[i], pts[j], centre)
+            best = max(best, activation(float(np.linalg.norm(p_r - centre)) - radius - link_r[s], SAFE.r_inf,
+                                        SAFE.r_min))
+    return best
+
+
+@pytest.mark.parametrize("backend", ["kernel", "numpy"])
+def test_within_r_min_of_a_still_sphere_a_hold_task_off_its_pose_sends_no_command(backend):
+    """The arm 5 cm off its hold pose and a still sphere 3 cm above the forearm (a_v = 1): the task's
+    feedback yields entirely and the still sphere's damper asks nothing (d > its hold distance 0), so the
+    minimiser of the law's problem is q̇ = 0. Without the sphere the same step moves the arm."""
+    centre, radius = _sphere_above_forearm(0.03)
+    assert _activation(centre, radius) == 1.0
+    p, R = ARM.ee_pose(Q0)
+    target = Target.hold(p + np.array([0.0, 0.05, 0.0]), R)
+    sphere = Obstacles.from_arrays([centre], radii=[radius])
+    qd = Controller(ROBOT, SAFE, "I", backend=backend).step(Q0, target, sphere).qd
+    np.testing.assert_allclose(qd, 0.0, rtol=0, atol=1e-12)
+    free = Controller(ROBOT, SAFE, "I", backend=backend).step(Q0, target, Obstacles.from_arrays(np.zeros((0, 3)))).qd
+    assert np.linalg.norm(free) > 0.1
+
+
+@pytest.mark.parametrize("backend", ["kernel", "numpy"])
+def test_between_r_min_and_r_the_command_is_the_damped_least_squares_of_the_yielded_task(backend):
+    """A still sphere 7 cm above the forearm (r_min < d < r_inf: 0 < a_v < 1) and the arm 2 cm off its
+    hold pose: the sphere's damper row is inactive (it asks −k_e d of a link that barely moves), so the
+    command is argmin ‖J q̇ − (1 − a) k_e e‖² + λ²‖q̇‖², by the normal equations with J, e and λ² (eq. 4)
+    from the oracles."""
+    centre, radius = _sphere_above_forearm(0.07)
+    a = _activation(centre, radius)
+    assert 0.2 < a < 0.8
+    p, R = ARM.ee_pose(Q0)
+    target = Target.hold(p + np.array([0.0, 0.02, 0.0]), R)
+    qd = Controller(ROBOT, SAFE, "I", backend=backend).step(Q0, target, Obstacles.from_arrays([centre],
+                                                                                              radii=[radius])).qd
+    J = ARM.ee_jacobian(Q0)
+    lam2 = damping(float(np.linalg.svd(J, compute_uv=False)[-1]))
+    rhs = (1.0 - a) * SAFE.k_e * np.concatenate([target.position - p, np.zeros(3)])
+    expected = np.linalg.solve(J.T @ J + lam2 * np.eye(6), J.T @ rhs)
+    np.testing.assert_allclose(qd, expected, rtol=0, atol=1e-9)
+    assert np.linalg.norm(expected - np.linalg.solve(J.T @ J + lam2 * np.eye(6), J.T @ rhs / (1.0 - a))) > 1e-3
+
+
+@pytest.mark.parametrize("response", [None, RobotResponse()], ids=["ideal", "lagging"])
+def test_a_sphere_that_stops_within_r_min_of_the_forearm_leaves_the_arm_at_rest_within_0_3_s(response):
+    """A 5 cm sphere comes down onto the forearm at 0.3 m/s and stops 3 cm above its capsule (within
+    r_min); the repulsion pushes the arm off its hold pose on the way. 0.3 s after the stop the arm is at
+    rest, ‖q̇‖ ≤ 0.01 rad/s for good (issue 10's target), it does not touch the sphere, and it stays off
+    its pose (the task waits while the sphere is there) rather than pressing back towards it."""
+    speed, radius, stop_d = 0.3, 0.05, 0.03
+    stop_centre, _ = _sphere_above_forearm(stop_d, radius)
+    start = stop_centre + np.array([0.0, 0.0, 0.3])
+    t_stop = 0.3 / speed
+    scenario = Scenario("stop-above-forearm", "ur5", t_stop + 1.5, SAFE.dt, Q0,
+                        obstacles=(ObstacleSpec(start, np.array([0.0, 0.0, -speed]), radius, until=t_stop),),
+                        params=Params.preset("safe"), robot_response=response)
+    tr = simulate(scenario, "I", mesh_distance=False)
+    qd = tr.qd_robot if tr.qd_robot is not None else tr.qd
+    moving = np.nonzero(np.linalg.norm(qd, axis=1) > 0.01)[0]
+    assert len(moving) and tr.t[moving[0]] < t_stop  # the sphere did make the arm move
+    assert tr.t[moving[-1]] <= t_stop + 0.3
+    assert tr.clearance.min() > 0.0
+    assert np.linalg.norm(tr.ee_pos[-1] - tr.ee_pos_desired[-1]) > 1e-3
