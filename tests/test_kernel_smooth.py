@@ -48,6 +48,7 @@ VARIANTS = {
     "smooth-no-limits": {"qdd_max": None, "qddd_max": None},
     "safe-accel-only": {"qddd_max": None},
     "paper-with-limits": None,
+    "safe-task-yield": {"task_yield": True},  # the task's feedback yielding to the obstacles (laws.yielding_task)
 }
 
 

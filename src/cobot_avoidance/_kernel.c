@@ -382,6 +382,7 @@ typedef struct {
 
 typedef struct {
     double e[6], xdot[6], qd[NJ_MAX], sigma_min, lam2;
+    double ff[6]; /* x-dot_d, the reference's own twist within xdot */
 } TaskTerm;
 
 typedef struct {
@@ -393,6 +394,7 @@ typedef struct {
 typedef struct {
     double r_inf, r_sup, v_inf, v_sup, r_min, v_rep, k_e, eps, lmax, qd_max, dt, floor_height;
     double ssm_latency, ssm_stop_latency, ssm_margin, data_age; /* separation.py: [s], tau [s], M [m], age [s] */
+    double task_yield; /* Params.task_yield: 1 the smooth law's task feedback yields (yielding_task), 0 not */
 } Prm;
 
 /* Read the chain header; returns 0 if the sizes are consistent with `len`. */
@@ -436,7 +438,7 @@ static Prm parse_prm(const double *p)
 {
     Prm r = {p[PRM_R_INF], p[PRM_R_SUP], p[PRM_V_INF], p[PRM_V_SUP], p[PRM_R_MIN], p[PRM_V_REP],
              p[PRM_K_E], p[PRM_EPS], p[PRM_LAMBDA_MAX], p[PRM_QD_MAX], p[PRM_DT], p[PRM_FLOOR_HEIGHT],
-             p[PRM_SSM_LATENCY], p[PRM_SSM_STOP_LATENCY], p[PRM_SSM_MARGIN], p[PRM_DATA_AGE]};
+             p[PRM_SSM_LATENCY], p[PRM_SSM_STOP_LATENCY], p[PRM_SSM_MARGIN], p[PRM_DATA_AGE], p[PRM_TASK_YIELD]};
     return r;
 }
 
@@ -597,9 +599,12 @@ static void task_term(const Kinematics *k, int nj, const double *p_d, const doub
     for (int i = 0; i < 3; i++)
         t->e[i] = p_d[i] - k->pee[i];
     orientation_error(k->Ree, R_d, t->e + 3);
+    for (int i = 0; i < 3; i++) {
+        t->ff[i] = v_d[i];
+        t->ff[3 + i] = w_d[i];
+    }
     if (shape) {
-        double ff[6] = {v_d[0], v_d[1], v_d[2], w_d[0], w_d[1], w_d[2]};
-        shaped_task_rhs(t->e, ff, prm->k_e, k->J, nj, qdd_max, qdd_finite, delay, t->xdot);
+        shaped_task_rhs(t->e, t->ff, prm->k_e, k->J, nj, qdd_max, qdd_finite, delay, t->xdot);
     } else {
         for (int i = 0; i < 3; i++) {
             t->xdot[i] = v_d[i] + prm->k_e * t->e[i];
@@ -1441,8 +1446,10 @@ static void separation(Step *st, int nonfinite, double *scale, double *gap)
     *scale = st->ssm == SSM_SCALE ? s : (double)(s >= 1.0);
     if (!(*scale < 1.0))
         return;
-    for (int i = 0; i < 6; i++)
+    for (int i = 0; i < 6; i++) {
         st->task.xdot[i] = *scale * st->task.xdot[i];
+        st->task.ff[i] = *scale * st->task.ff[i];
+    }
     for (int j = 0; j < st->ch->nj; j++)
         st->task.qd[j] = *scale * st->task.qd[j];
 }
@@ -2091,10 +2098,23 @@ static double yielded(const Contact *c, Contact *const *engaged, int ne)
     return 1.0 - a;
 }
 
+/* laws.yielding_task: with Params.task_yield the task's x-dot_d + K e with its feedback yielding to the
+ * obstacles pressing the arm, x-dot_d + (1 - a) K e, a the largest a_v of an obstacle's engaged pair
+ * (obstacle >= 0); without it x-dot_d + K e unchanged. */
+static void yielding_task(const Step *st, Contact *const *engaged, int ne, double *rhs)
+{
+    double a = 0.0;
+    for (int i = 0; i < ne && st->prm->task_yield != 0.0; i++)
+        if (engaged[i]->obstacle >= 0 && engaged[i]->activation > a)
+            a = engaged[i]->activation;
+    for (int i = 0; i < 6; i++)
+        rhs[i] = a > 0.0 ? st->task.ff[i] + (1.0 - a) * (st->task.xdot[i] - st->task.ff[i]) : st->task.xdot[i];
+}
+
 /* laws.smooth_rows: each engaged pair's one-sided repulsion row (and its escape row where blocked),
  * weighted W a_v, the environment's margins yielding to the obstacles' (yielded), then the mode's
- * rotation rows (equalities, weight W max a_v). Returns max a_v. */
-static double smooth_rows(const Step *st, Contact *const *engaged, int ne, Rows *R)
+ * rotation rows (equalities, weight W max a_v, targets the yielding task's `rhs`). Returns max a_v. */
+static double smooth_rows(const Step *st, Contact *const *engaged, int ne, const double *rhs, Rows *R)
 {
     const int nj = st->ch->nj, held = st->mode == 1 ? 0 : (st->mode == 2 ? 2 : 3);
     double top = 0.0;
@@ -2113,7 +2133,7 @@ static double smooth_rows(const Step *st, Contact *const *engaged, int ne, Rows 
     }
     for (int i = 0; i < held && ne > 0; i++, R->count++) {
         memcpy(R->A[R->count], st->k.J + (3 + i) * nj, sizeof(double) * (size_t)nj);
-        R->b[R->count] = st->task.xdot[3 + i];
+        R->b[R->count] = rhs[3 + i];
         R->w[R->count] = PRIORITY_WEIGHT * top;
         R->one_sided[R->count] = 0;
     }
@@ -2781,12 +2801,14 @@ static double smooth_law(const Step *st, Strongest *h, double *qd, int *bounded,
         engaged[i] = &h->pool[order[i]];
         contact_direction(st, engaged[i]);
     }
-    double top = smooth_rows(st, engaged, ne, &R);
+    double rhs[6];
+    yielding_task(st, engaged, ne, rhs);
+    double top = smooth_rows(st, engaged, ne, rhs, &R);
     Box B;
     double side[NJ_MAX];
     reach(st, ne > 0, &B);
     mask_sides(*st->last_held, nj, side);
-    weighted_solve(&R, st->k.J, nj, st->task.xdot, st->task.lam2, &B, st->last_qd_raw, side, qd);
+    weighted_solve(&R, st->k.J, nj, rhs, st->task.lam2, &B, st->last_qd_raw, side, qd);
     held_sides(qd, nj, &B, held);
     for (int j = 0; j < nj; j++) /* the law's saturation: a joint at its speed limit */
         *bounded |= qd[j] <= -st->prm->qd_max || qd[j] >= st->prm->qd_max;

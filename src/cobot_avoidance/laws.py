@@ -39,7 +39,13 @@ and [m/s].
   whatever each joint lacked most (on the Panda in linear-path the law's rows held while the command
   sent broke them by up to 1 m/s, 6 cm into a still sphere). The floor's and the arm's own margins
   (d_hold = r_min) on a link shrink by the activation of the obstacles pressing that link
-  (:func:`yielded`), so that they do not hold it against a limb that comes on.
+  (:func:`yielded`), so that they do not hold it against a limb that comes on. With
+  ``Params.task_yield`` (off in every preset) the task's feedback yields the same way
+  (:func:`yielding_task`): ẋ_e + (1 − a) K e, a the largest obstacle activation, so that an arm a limb
+  pushed off its task does not press back towards the limb: within r_min of it a hold task comes to
+  rest when the limb stops, and recovers as the limb leaves (the reference's own motion ẋ_e goes on;
+  without it, in issue 10's stop test the arm can swing about a still sphere at up to 5 rad/s for a
+  second, pulled back towards its pose; with it, a still obstacle within r_min holds every error).
 * ``"priority"`` (:class:`PriorityLaw`): every movable segment whose capsule has an obstacle within
   its region of influence contributes one repulsion row n_kᵀ J_0p,k q̇ = a_v,k v_rep (its normal
   direction d̂_o only, the tangential motion is left free); the rows are solved as a strict
@@ -150,6 +156,10 @@ class LawInput:
         warm: (q̇_prev, side) the previous step's solve, to start this one's from (:func:`warm_start`):
             its command q̇_prev in [rad/s] (the previous ``qd_raw``) and the bound each joint ended at
             (``LawOutput.held``); ``None``: start cold. Only the path to the minimiser depends on it.
+        task_feedforward: ẋ_e, the reference's own twist within ``task_rhs`` (its feedback K e is the
+            rest), in [m/s] and [rad/s]; ``None``: taken as zero.
+        task_yield: ``Params.task_yield``: the smooth law's task feedback yields to the obstacles
+            (:func:`yielding_task`).
         qdd_max: The joints' acceleration limits, in [rad/s²] (``inf``: none), for feedback terms
             shaped to what the joints can brake (:func:`limits.shaped_gain`).
         delay: How long those terms plan to coast before their braking acts, in [s]
@@ -178,6 +188,8 @@ class LawInput:
     delay: float = 0.0
     reach: tuple[np.ndarray, np.ndarray] | None = None
     warm: tuple[np.ndarray, np.ndarray] | None = None
+    task_feedforward: np.ndarray | None = None
+    task_yield: bool = False
 
 
 @dataclass(frozen=True)
@@ -462,6 +474,23 @@ def yielded(engaged: Sequence[Contact]) -> list[Contact]:
     return out
 
 
+def yielding_task(inp: LawInput, engaged: Sequence[Contact]) -> np.ndarray:
+    """The task's ẋ_e + K e, in [m/s] and [rad/s]; with ``inp.task_yield`` (``Params.task_yield``) its
+    feedback yields to the obstacles pressing the arm: ẋ_e + (1 − a) K e, a the largest activation a_v
+    of an obstacle's engaged pair (the floor's and the self pairs' do not count). The reference's own
+    motion ẋ_e goes on (the damper rows keep it from the obstacle); the recovery of the error an
+    obstacle pushed in waits until the obstacle leaves: within r_min of a limb (a_v = 1) the arm stays
+    where it was pushed instead of pressing back towards it (on a hold task it comes to rest when the
+    limb stops), and between r_min and r it recovers at (1 − a) of the CLIK rate. Continuous in the
+    state, as a_v is. The price: a still obstacle within r_min of any link holds every error the arm
+    has (linear-path ends 3.2 mm off its goal with sphere 2 beside the wrist)."""
+    a = max((c.activation for c in engaged if c.obstacle >= 0), default=0.0) if inp.task_yield else 0.0
+    if a <= 0.0:
+        return inp.task_rhs
+    ff = np.zeros_like(inp.task_rhs) if inp.task_feedforward is None else inp.task_feedforward
+    return ff + (1.0 - a) * (inp.task_rhs - ff)
+
+
 def smooth_rows(inp: LawInput, engaged: Sequence[Contact]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The weighted rows of the smooth law: (A, b, w, one_sided) with rows A (K, n), targets b (K,),
     weights w (K,) and which rows are inequalities A_k q̇ >= b_k: the repulsion row of every engaged
@@ -714,6 +743,8 @@ class SmoothLaw(Law):
         lo, hi = inp.bounds if inp.bounds is not None else (None, None)
         if not engaged and (lo is None or np.all((inp.qd_task >= lo) & (inp.qd_task <= hi))):
             return LawOutput(inp.qd_task, 0.0, np.zeros_like(inp.qd_task))  # CLIK alone, within the limits
+        if engaged:
+            inp = replace(inp, task_rhs=yielding_task(inp, engaged))
         A, b, w, one_sided = smooth_rows(inp, engaged)
         box = inp.reach if engaged and inp.reach is not None else (lo, hi)
         qd, qd_rep, _ = weighted_solve(A, b, w, one_sided, inp.J, inp.task_rhs, inp.damping, *box, warm=inp.warm)

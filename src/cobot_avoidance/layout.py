@@ -58,7 +58,7 @@ FIELDS: tuple[tuple[str, int], ...] = (
 #: Order of the parameter vector the compiled step reads (``Params`` fields of the same names).
 #: ``floor_height`` is NaN when the floor is off (``None``).
 PARAMS: tuple[str, ...] = ("r_inf", "r_sup", "v_inf", "v_sup", "r_min", "v_rep", "k_e", "eps", "lambda_max", "qd_max",
-                           "dt", "floor_height", "ssm_latency", "ssm_stop_latency", "ssm_margin")
+                           "dt", "floor_height", "ssm_latency", "ssm_stop_latency", "ssm_margin", "task_yield")
 #: Per-step values that follow the Params fields in the same vector (written by ``Controller.step``):
 #: ``data_age`` the age of the obstacle data, now − stamp, in [s] (0 without a clock), part of T_r.
 STEP_PARAMS: tuple[str, ...] = ("data_age",)

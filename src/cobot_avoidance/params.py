@@ -163,6 +163,11 @@ class Params:
             (:mod:`cobot_avoidance.environment`).
         self_clearance: Whether the law keeps each link from the robot's own non-adjacent link
             capsules (:mod:`cobot_avoidance.environment`); ``False`` in the paper.
+        task_yield: Whether the smooth law's task feedback yields to the obstacles pressing the arm:
+            the task asks ẋ_d + (1 − a) K e, a the largest obstacle activation a_v
+            (:func:`laws.yielding_task`), so that an arm a person pushed off its task waits while they
+            are within r_min instead of pressing back towards them; ``False`` (every preset): the task
+            recovers at the full CLIK rate. Only the smooth law reads it.
     """
 
     r_inf: float = 0.09
@@ -190,6 +195,7 @@ class Params:
     ssm_margin: float = 0.02
     floor_height: float | None = None
     self_clearance: bool = False
+    task_yield: bool = False
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -202,7 +208,7 @@ class Params:
                     value = check_number(value, name, minimum=-10.0, maximum=10.0,
                                          allowed="\"off\" (no floor) or -10 <= floor_height <= 10 m")
                 object.__setattr__(self, name, value)
-            elif name == "self_clearance":
+            elif name in ("self_clearance", "task_yield"):
                 if not isinstance(value, bool):
                     raise InputError(name, f"must be true or false, got {kind_of(value)}", "true or false")
             elif name in _RANGES:
@@ -234,7 +240,7 @@ class Params:
         """The named parameter set (:data:`PRESETS`), with ``overrides`` applied on top.
 
         ``Params.preset("paper")`` equals ``Params()``; ``Params.preset("safe")`` measures from the
-        fitted capsules' surfaces and uses the priority law.
+        fitted capsules' surfaces and uses the smooth law within the robot's limits.
         """
         if not isinstance(name, str) or name not in PRESETS:
             raise InputError("preset", f"unknown preset {name!r}", suggest(str(name), PRESETS))
