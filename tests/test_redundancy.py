@@ -67,3 +67,44 @@ def test_panda_elbow_holds_its_end_effector_within_1_mm_without_contact():
     D = robot.point_names.index("D")
     moved = np.linalg.norm(robot.kinematics(traj.final_q).points[D] - robot.kinematics(np.array(sc.q0)).points[D])
     assert moved > 0.03
+
+
+@pytest.mark.parametrize("backend", ["kernel", "numpy"])
+def test_the_pandas_safe_command_is_continuous_where_a_pair_engages(backend):
+    """The Panda (7 joints, the task's λ² = 0 away from singularities) with the safe law and no limits
+    stage: a still sphere moved across the border of the forearm's region (d = r_inf, where a_v leaves 0)
+    in 10 µm steps. Inside, the law's solve damps with at least layout.REDUNDANT_DAMPING (its minimiser
+    is unique only then); outside, the same damping must apply, or the command jumps at the border by the
+    damping's bias. Oracle outside: the damped least squares Jᵀ(J Jᵀ + λ² I)⁻¹ k_e e, by the normal
+    equations here."""
+    from cobot_avoidance import Controller, Obstacles, Params, Target
+    from cobot_avoidance.layout import REDUNDANT_DAMPING
+
+    robot = Robot.load("panda")
+    params = Params.preset("safe", qdd_max=None, qddd_max=None, floor_height=None, self_clearance=False)
+    q = np.array(robot.q0, dtype=float)
+    kin = robot.kinematics(q)
+    pose = robot.ee_pose(q)
+    target = Target(pose.translation + np.array([0.0, 0.01, 0.0]), pose.rotation, np.zeros(3), np.zeros(3))
+    ctrl = Controller(robot, params, "I", backend=backend)
+    link_r = ctrl._link_r
+    seg = [s.name for s in robot.segments].index("E0-E")  # the forearm: no other segment nearer on this side
+    a, b = kin.points[robot.segments[seg].proximal], kin.points[robot.segments[seg].distal]
+    side = np.cross(b - a, [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    radius = 0.03
+    commands, engaged = [], []
+    for d in params.r_inf + np.arange(-5, 6) * 1e-5:  # a_v > 0 for d < r_inf
+        centre = 0.5 * (a + b) + side * (radius + link_r[seg] + d)
+        ctrl.reset()
+        commands.append(ctrl.step(q, target, Obstacles.from_arrays([centre], radii=[radius])).qd.copy())
+        engaged.append(ctrl.last_engaged is not None)
+    commands = np.array(commands)
+    assert engaged[0] and not engaged[-1]  # the border is crossed
+    steps = np.abs(np.diff(commands, axis=0)).max(axis=1)
+    assert steps.max() < 1e-7  # 10 µm of sphere moves the command by far less than the damping's jump
+    J = kin.ee_jacobian
+    e = np.concatenate([target.position - pose.translation, np.zeros(3)])
+    expected = J.T @ np.linalg.solve(J @ J.T + REDUNDANT_DAMPING * np.eye(6), params.k_e * e)
+    np.testing.assert_allclose(commands[-1], expected, atol=1e-9)  # outside the region
+    assert np.abs(expected - np.linalg.pinv(J) @ (params.k_e * e)).max() > 1e-6  # the jump it would have been

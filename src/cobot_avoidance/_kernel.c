@@ -2807,7 +2807,7 @@ static double smooth_law(const Step *st, Strongest *h, double *qd, int *bounded,
     *bounded = 0;
     for (int j = 0; j < nj; j++)
         within &= st->task.qd[j] >= -st->prm->qd_max && st->task.qd[j] <= st->prm->qd_max;
-    if (ne == 0 && within)
+    if (ne == 0 && within && solve_damping(st->task.lam2, nj) == st->task.lam2) /* (laws.SmoothLaw) */
         return 0.0;
     for (int i = 0; i < ne; i++) {
         engaged[i] = &h->pool[order[i]];

@@ -27,7 +27,9 @@ and [m/s].
   pushed away when it need not be: a pose near a still obstacle can be held or reached, and an
   obstacle that stops leaves the arm at rest. A pair enters with a_v = 0 at the border of its region,
   so its row fades in; near r_min (a_v → 1) it outweighs the task W : 1. Far from every obstacle the
-  solution is the paper's CLIK exactly. Every pair within its region counts, not only the closest, up
+  solution is the paper's CLIK exactly (on a redundant arm whose λ² is below the solve's least damping,
+  :func:`solve_damping`, the CLIK of that damping, the same on both sides of a region's border, so that
+  the command stays continuous where a pair engages). Every pair within its region counts, not only the closest, up
   to :data:`SMOOTH_MAX_PAIRS` (64) pairs: with more engaged (a point cloud), the 64 of largest a_v,
   ties broken by the order (segment, obstacle index) (:func:`strongest`); the compiled step has the
   same static capacity. Where that choice changes (the 64th and 65th pair swap) the command jumps.
@@ -754,7 +756,8 @@ class SmoothLaw(Law):
         engaged = [] if c is None or c.distance >= inp.r_sup else [k for k in inp.pairs(inp.r_sup) if k.activation > 0]
         engaged = strongest(engaged)  # the static capacity the compiled step shares (layout.py)
         lo, hi = inp.bounds if inp.bounds is not None else (None, None)
-        if not engaged and (lo is None or np.all((inp.qd_task >= lo) & (inp.qd_task <= hi))):
+        same_damping = solve_damping(inp.damping, inp.J) == inp.damping  # not an undamped redundant arm
+        if not engaged and same_damping and (lo is None or np.all((inp.qd_task >= lo) & (inp.qd_task <= hi))):
             return LawOutput(inp.qd_task, 0.0, np.zeros_like(inp.qd_task))  # CLIK alone, within the limits
         if engaged:
             inp = replace(inp, task_rhs=yielding_task(inp, engaged))
