@@ -193,19 +193,17 @@ def test_floor_and_self_pairs_alone_do_not_yield_the_task(case, backend):
     np.testing.assert_array_equal(commands[True], commands[False])
 
 
-@pytest.mark.parametrize("backend", ["kernel", "numpy"])
-def test_the_paper_law_ignores_task_yield(backend):
-    """Only the smooth law reads the option: the paper law's command at a sphere within r_min of the
-    forearm is the same with it on or off."""
-    q = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
-    kin, pose = UR5.kinematics(q), UR5.ee_pose(q)
-    seg = UR5.segments[4]
-    centre = 0.5 * (kin.points[seg.proximal] + kin.points[seg.distal]) + np.array([0.0, 0.0, 0.06])
-    sphere = Obstacles.from_arrays([centre], radii=[0.0])
-    target = Target(pose.translation + np.array([0.0, 0.03, 0.0]), pose.rotation, np.zeros(3), np.zeros(3))
-    qd = [Controller(UR5, Params(task_yield=on), "I", backend=backend).step(q, target, sphere) for on in (True, False)]
-    assert qd[0].activation > 0.0
-    np.testing.assert_array_equal(qd[0].qd, qd[1].qd)
+def test_task_yield_with_a_law_that_does_not_read_it_is_an_error():
+    """Only the smooth law reads the option; with another law it would be silently ignored (the review
+    found the paper law's command identical on and off), so it is an input error instead."""
+    from cobot_avoidance.errors import InputError
+
+    for law in ("paper", "priority", "clik"):
+        with pytest.raises(InputError, match="task_yield: only the smooth law reads it"):
+            Params(law=law, task_yield=True)
+    with pytest.raises(InputError, match="task_yield"):
+        Params.preset("ssm-stop", task_yield=True)
+    assert Params(task_yield=False).task_yield is False and Params.preset("safe", task_yield=True).task_yield
 
 
 def _panda_border_sweep(params: Params, backend: str) -> tuple[np.ndarray, list[bool]]:

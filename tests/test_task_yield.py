@@ -180,4 +180,4 @@ def test_the_option_is_a_boolean():
     for bad in ("yes", 1, None):
         with pytest.raises(InputError, match="task_yield: must be true or false"):
             Params(task_yield=bad)
-    assert Params(task_yield=True).task_yield is True
+    assert Params.preset("safe", task_yield=True).task_yield is True

@@ -478,7 +478,8 @@ def yielded(engaged: Sequence[Contact]) -> list[Contact]:
 
 def yielding_task(inp: LawInput, engaged: Sequence[Contact]) -> np.ndarray:
     """The task's ẋ_e + K e, in [m/s] and [rad/s]; with ``inp.task_yield`` (``Params.task_yield``) its
-    feedback yields to the obstacles pressing the arm: ẋ_e + (1 − a) K e, a the largest activation a_v
+    feedback (K e, or its shaped form with acceleration limits: ``task_rhs`` − ẋ_e) yields to the
+    obstacles pressing the arm: ẋ_e + (1 − a) K e, a the largest activation a_v
     of an obstacle's engaged pair (the floor's and the self pairs' do not count). The reference's own
     motion ẋ_e goes on (the damper rows keep it from the obstacle); the recovery of the error an
     obstacle pushed in waits until the obstacle leaves: within r_min of a limb (a_v = 1) the arm stays

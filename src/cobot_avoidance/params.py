@@ -164,10 +164,12 @@ class Params:
         self_clearance: Whether the law keeps each link from the robot's own non-adjacent link
             capsules (:mod:`cobot_avoidance.environment`); ``False`` in the paper.
         task_yield: Whether the smooth law's task feedback yields to the obstacles pressing the arm:
-            the task asks ẋ_d + (1 − a) K e, a the largest obstacle activation a_v
+            the task asks ẋ_d plus (1 − a) times its feedback (K e, shaped to the joints' braking when
+            acceleration limits are on), a the largest obstacle activation a_v
             (:func:`laws.yielding_task`), so that an arm a person pushed off its task waits while they
             are within r_min instead of pressing back towards them; ``False`` (every preset): the task
-            recovers at the full CLIK rate. Only the smooth law reads it.
+            recovers at the full CLIK rate. Only the smooth law reads it: with another law it is an
+            error rather than silently ignored.
     """
 
     r_inf: float = 0.09
@@ -222,6 +224,9 @@ class Params:
                                      "one of: " + ", ".join(choices))
                 if value not in choices:
                     raise InputError(name, f"unknown value {value!r}", suggest(value, choices))
+        if self.task_yield and self.law != "smooth":
+            raise InputError("task_yield", f"only the smooth law reads it, got law = {self.law!r}",
+                             'law = "smooth" (the safe presets) or task_yield = false')
         if not self.r_min < self.r_inf:
             raise InputError("r_min", f"must be below r_inf = {self.r_inf:g}, got {self.r_min:g}",
                              "0 < r_min < r_inf <= r_sup")
