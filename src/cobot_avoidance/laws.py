@@ -760,7 +760,7 @@ class SmoothLaw(Law):
         same_damping = solve_damping(inp.damping, inp.J) == inp.damping  # not an undamped redundant arm
         if not engaged and same_damping and (lo is None or np.all((inp.qd_task >= lo) & (inp.qd_task <= hi))):
             return LawOutput(inp.qd_task, 0.0, np.zeros_like(inp.qd_task))  # CLIK alone, within the limits
-        if engaged:
+        if engaged and inp.task_yield:  # (off: the task's rhs as it is, no copy of the input every step)
             inp = replace(inp, task_rhs=yielding_task(inp, engaged))
         A, b, w, one_sided = smooth_rows(inp, engaged)
         box = inp.reach if engaged and inp.reach is not None else (lo, hi)
