@@ -22,6 +22,7 @@ from cobot_avoidance import Controller, Obstacles, Params, Robot, Target, laws, 
 from cobot_avoidance.controller import OUT_ACTIVATION, OUT_DISTANCE, OUT_ENGAGED, OUT_QD_RAW, OUT_SPEED_SCALE
 from cobot_avoidance.layout import FLOOR_CODE, SELF_CODE
 from cobot_avoidance.obstacles import Sphere
+from test_kernel_smooth import _spy_on_solve
 
 pytestmark = pytest.mark.usefixtures("kernel_built")
 
@@ -119,14 +120,7 @@ PANDA_III = {
 
 def _panda_iii_raw(monkeypatch) -> tuple[dict, tuple]:
     """The law's raw commands of both backends at PANDA_III's first step, and the numpy solve's arguments."""
-    seen: dict = {}
-    solve = laws.weighted_solve
-
-    def spy(*args, **kwargs):
-        seen["args"] = args
-        return solve(*args, **kwargs)
-
-    monkeypatch.setattr(laws, "weighted_solve", spy)
+    seen = _spy_on_solve(monkeypatch)
     s = PANDA_III
     q = np.array(s["q"])
     params = Params.preset("safe", task_yield=True, qdd_max=None, qddd_max=None)
