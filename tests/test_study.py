@@ -320,7 +320,7 @@ def test_the_report_gives_base_crossing_and_shoulder_throws_their_own_rows():
     assert "seed 2, safe mode I, sphere hold band 0.5-1: robot at 0.600 m/s towards the hand_finger" in text
     # without verdicts (metrics that do not judge contacts) the PFL columns read '-'
     plain = study_report([_result(5, True)])
-    assert plain.splitlines()[2].split()[-6:-3] == ["-", "-", "-"]
+    assert plain.splitlines()[2].split()[-7:-3] == ["-", "-", "-", "-"]  # PFL, its CI, table/self, progress
 
 
 def test_a_run_row_has_the_study_keys_and_null_where_there_is_no_value():

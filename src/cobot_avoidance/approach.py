@@ -284,6 +284,11 @@ class ApproachResult:
         task_progress: Fraction of the task completed, 0–1 (``None`` when the metrics do not give it).
         contact_episodes: Number of contact episodes (``None`` when the metrics do not give them).
         task_length_m, task_peak_speed_mps: The moving task's line (``None`` for hold).
+        min_floor_clearance_m, floor_collided: The lowest collision-mesh point of the moving links above
+            the table the base stands on (z = 0), in [m], and whether it went below it; ``None`` when
+            not measured. A law that escapes an obstacle through the table has not escaped it.
+        min_self_distance_m, self_collided: The least distance between non-adjacent links' collision
+            meshes, in [m], and whether they touched; ``None`` when not measured.
     """
 
     seed: int
@@ -311,6 +316,15 @@ class ApproachResult:
     contact_episodes: int | None = None
     task_length_m: float | None = None
     task_peak_speed_mps: float | None = None
+    min_floor_clearance_m: float | None = None
+    floor_collided: bool | None = None
+    min_self_distance_m: float | None = None
+    self_collided: bool | None = None
+
+    @property
+    def arm_collided(self) -> bool:
+        """Whether the arm went into the table or into itself (on its collision meshes)."""
+        return bool(self.floor_collided) or bool(self.self_collided)
 
     def as_row(self) -> dict[str, Any]:
         """The run as one JSON object (:data:`ROW_KEYS` in order; non-finite floats as ``None``)."""
@@ -323,7 +337,8 @@ class ApproachResult:
 ROW_KEYS = ("seed", "mode", "law", "obstacle", "task", "band", "aim", "crosses_base", "speed_mps", "collided",
             "pfl_violation", "robot_speed_at_contact_mps", "permissible_speed_mps", "body_region",
             "min_mesh_distance_m", "task_progress", "contact_episodes", "hit_link", "segment", "time_s",
-            "min_clearance_m", "saturated_fraction", "task_length_m", "task_peak_speed_mps", "avoidance")
+            "min_clearance_m", "saturated_fraction", "task_length_m", "task_peak_speed_mps", "avoidance",
+            "floor_collided", "min_floor_clearance_m", "self_collided", "min_self_distance_m")
 _FIELDS = tuple(k for k in ROW_KEYS if k not in ("speed_mps", "segment"))
 
 
@@ -884,7 +899,11 @@ def run_approach(approach: Approach, mode: str = "I", avoidance: bool = True, ro
         body_region=None if worst is None else worst.get("body_region"),
         task_progress=None if progress is None else float(progress),
         contact_episodes=None if contacts is None else len(contacts),
-        task_length_m=None if path is None else path.length, task_peak_speed_mps=approach.task_peak_speed_mps)
+        task_length_m=None if path is None else path.length, task_peak_speed_mps=approach.task_peak_speed_mps,
+        min_floor_clearance_m=m.min_floor_clearance_m,
+        floor_collided=None if m.min_floor_clearance_m is None else bool(m.floor_collided),
+        min_self_distance_m=m.min_self_distance_m,
+        self_collided=None if m.min_self_distance_m is None else bool(m.self_collided))
 
 
 def run_law(approach: Approach, law: str, mode: str, robot: Robot | None = None,
@@ -988,6 +1007,8 @@ class Cell:
     contacts: int = 0
     pfl_runs: int = 0
     pfl_violations: int = 0
+    arm_runs: int = 0
+    arm_contacts: int = 0
     progress: list[float] = field(default_factory=list)
     worst: ApproachResult | None = None
     worst_pfl: ApproachResult | None = None
@@ -1018,6 +1039,9 @@ def cells(results: Sequence[ApproachResult]) -> list[Cell]:
             c.pfl_violations += bool(r.pfl_violation)
             if r.pfl_violation and (c.worst_pfl is None or _excess(r) > _excess(c.worst_pfl)):
                 c.worst_pfl = r
+        if r.floor_collided is not None or r.self_collided is not None:
+            c.arm_runs += 1
+            c.arm_contacts += r.arm_collided
         if r.task_progress is not None:
             c.progress.append(r.task_progress)
         if c.worst is None or r.min_mesh_distance_m < c.worst.min_mesh_distance_m:
@@ -1046,7 +1070,10 @@ the smallest obstacle-mesh distance: its seed and its penetration depth, or its 
 ('>=1.00' cm: the meshes are queried only below 1 cm, the fitted capsules bound them above).
 aim: the segment aimed at (shoulder A-B, or beyond it); a walk goes into the arm or past it. base: the
 obstacle's path crosses the fixed base's capsule O-A: no law can move the base, so there the figure that
-must hold is PFL, not 'no contact'. Without avoidance (law none) the mode is '-'."""
+must hold is PFL, not 'no contact'. Without avoidance (law none) the mode is '-'.
+table/self: runs where the arm's collision meshes went below the table top its base stands on (z = 0) or
+touched each other (non-adjacent links), over the runs measured ('-': none): an obstacle avoided by driving
+the arm into the table or into itself was not avoided."""
 
 
 def _depth(r: ApproachResult) -> str:
@@ -1094,9 +1121,11 @@ def study_report(results: Sequence[ApproachResult], max_cases: int = 20) -> str:
         rows.append((obstacle, task, band, aim, base, law, mode, _rate(c.contacts, c.runs), _ci(c.contacts, c.runs),
                      _rate(c.pfl_violations, c.pfl_runs) if c.pfl_runs else "-",
                      _ci(c.pfl_violations, c.pfl_runs) if c.pfl_runs else "-",
+                     _rate(c.arm_contacts, c.arm_runs) if c.arm_runs else "-",
                      "-" if med is None else f"{med:.3f}", f"{w.seed}: {_depth(w)}"))
     lines = [format_table(("obstacle", "task", "band [m/s]", "aim", "base", "law", "mode", "contacts", "95 % CI [%]",
-                           "PFL violations", "95 % CI [%]", "progress", "worst [cm]"), rows), REPORT_LEGEND]
+                           "PFL violations", "95 % CI [%]", "table/self", "progress", "worst [cm]"), rows),
+             REPORT_LEGEND]
     hits = sorted((r for r in results if r.collided and r.avoidance), key=lambda r: r.min_mesh_distance_m)
     if hits:
         lines.append("contacts with avoidance, deepest first:")
@@ -1107,6 +1136,20 @@ def study_report(results: Sequence[ApproachResult], max_cases: int = 20) -> str:
                      f"at t = {r.time_s:.3f} s")
     if len(hits) > max_cases:
         lines.append(f"  ... and {len(hits) - max_cases} more")
+    arm = sorted((r for r in results if r.arm_collided and r.avoidance),
+                 key=lambda r: min(r.min_floor_clearance_m or 0.0, r.min_self_distance_m or 0.0))
+    if arm:
+        lines.append("table or self contacts with avoidance, deepest below the table first:")
+    for r in arm[:max_cases]:
+        what = []
+        if r.floor_collided:
+            what.append(f"{100.0 * -r.min_floor_clearance_m:.2f} cm below the table")
+        if r.self_collided:
+            what.append("links touching each other")
+        lines.append(f"  seed {r.seed}, {r.law or '-'} mode {r.mode}, {r.obstacle} {r.task} at {r.speed:.3f} m/s: "
+                     + ", ".join(what))
+    if len(arm) > max_cases:
+        lines.append(f"  ... and {len(arm) - max_cases} more")
     bad = sorted((r for r in results if r.pfl_violation), key=_excess, reverse=True)
     if bad:
         lines.append("PFL violations, largest excess first:")

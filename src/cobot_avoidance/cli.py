@@ -54,8 +54,9 @@ preset) and mode:
   human-walk   a person walking past or into the arm
 The task holds the start pose (hold) or moves the end-effector 0.3-0.6 m at up to 0.5 m/s towards
 where the obstacle comes from (moving). Prints, per law x mode x obstacle x task x band x aim x
-base-crossing, the contact rate and the PFL-violation rate (k/n, 95 % Wilson interval), the median
-task progress and the worst case with its seed, measured against the UR5's collision meshes.
+base-crossing, the contact rate and the PFL-violation rate (k/n, 95 % Wilson interval), the runs in
+which the arm went below the table top it stands on or into itself, the median task progress and the
+worst case with its seed, measured against the UR5's collision meshes.
 --aim beyond-shoulder --redraw-base --lead-time 0 --task hold --speed 0.1:0.5 reproduces the first
 version of this study (spheres beyond the shoulder only). About 1-3 s per run (a person: up to 3 times
 more)."""

@@ -201,7 +201,10 @@ _APPROACH_OPTIONS = {
 #: Columns the approach kinds add to the common ones.
 _APPROACH_COLUMNS = {"target_segment": "string", "aim": "string", "crosses_base": "bool",
                      "min_clearance_m": "float64", "saturated_fraction": "float64", "contact_episodes": "int64",
-                     "task_length_m": "float64", "task_peak_speed_mps": "float64"}
+                     "task_length_m": "float64", "task_peak_speed_mps": "float64",
+                     # the arm against the table its base stands on and against itself (collision meshes)
+                     "floor_collided": "bool", "min_floor_clearance_m": "float64", "self_collided": "bool",
+                     "min_self_distance_m": "float64"}
 
 
 def _approach_runner(doc: str) -> Runner:
