@@ -128,24 +128,27 @@ def test_safe_preset_collides_10x_less_than_without_avoidance(safe_batch, mode):
     assert 10 * with_["collisions"] <= without["collisions"], (with_, without)
 
 
-#: Measured on 2026-12-14 (``cobot-avoid approach --seeds 0:200 --obstacle sphere --law none,paper,safe
-#: --task hold --speed 0.1:0.5 --aim beyond-shoulder --redraw-base --lead-time 0``): the safe preset touched the
-#: meshes in 8, 7 and 7 of 200 throws (modes I / II / III) in the morning; 5, 5 and 7 after the braking planned a
-#: reaction time and the solve became exact (issue 10's note: the remaining contacts are arms pinned between the
-#: obstacle and their own links, the floor or their joint speed limits); the paper preset 106-114, the still arm
-#: 200. The target stays the specification.
+#: Issue 10's target: the safe preset's contact rates no worse than before issue 10, 0.5 / 1.0 / 0.5 % of
+#: 200 throws at <= 0.5 m/s (modes I / II / III; ``cobot-avoid approach --seeds 0:200 --law safe --task hold
+#: --speed 0.1:0.5 --aim beyond-shoulder --redraw-base --lead-time 0``).
+SAFE_RATE_TARGET = {"I": 1, "II": 2, "III": 1}
+#: Measured (2026-12-14, the yielding task on): 2 / 1 / 4 of 200 (held-out seeds 200:400 in the issue's
+#: note). The pre-issue-10 preset's 1 / 2 / 1 came with 41 % of its runs driving the arm below the table top or
+#: into itself (it knew neither); today's preset keeps the table and the arm's own links as rows, and a throw
+#: that pins a link against them is a contact.
 SAFE_RATE_MISSED = (
-    "safe preset: 2.0 / 2.5 / 3.0 % contacts at <= 0.5 m/s over 200 throws (target <= 1 %; held-out seeds 200:400: "
-    "0 / 1.0 / 1.5 %): arms pinned between the obstacle and their own links, the floor or their speed limits, or "
-    "pushed to full reach (issue 10 note)")
+    "safe preset: 2 / 1 / 4 contacts of 200 throws at <= 0.5 m/s (modes I / II / III; target 1 / 2 / 1): upper "
+    "arms pinned between the sphere and the table or the arm's own links (issue 10 note)")
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=SAFE_RATE_MISSED)
-@pytest.mark.parametrize("mode", ["I", "II", "III"])
-def test_safe_preset_collides_in_at_most_1_percent(safe_batch, mode):
+@pytest.mark.parametrize("mode", [pytest.param("I", marks=pytest.mark.xfail(strict=True, reason=SAFE_RATE_MISSED)),
+                                  "II",
+                                  pytest.param("III", marks=pytest.mark.xfail(strict=True, reason=SAFE_RATE_MISSED))])
+def test_safe_preset_collides_no_more_than_before_issue_10(safe_batch, mode):
     with_ = summarize(safe_batch)[(mode, True)]
-    assert with_["collisions"] <= 0.01 * with_["runs"], with_
+    assert with_["runs"] == len(BATCH_SEEDS)
+    assert with_["collisions"] <= SAFE_RATE_TARGET[mode], with_
 
 
 def test_cli_approach_prints_the_study_and_writes_json(tmp_path, capsys):

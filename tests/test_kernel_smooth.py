@@ -329,10 +329,11 @@ def test_kernel_matches_numpy_on_point_clouds_beyond_the_capacity(seed, mode, va
 W = 1e4  # the weight of a fully active row against the task (laws.py's module docstring)
 
 
-def _oracle_problem(q, target, obstacles_at, link_r, mode: str):
+def _oracle_problem(q, target, obstacles_at, link_r, mode: str, params: Params | None = None):
     """The smooth law's problem rebuilt from tests/oracles.py: still spheres only (approach speed 0,
     hold distance 0, r = r_inf), no acceleration limits (K e and k_e d unshaped). Returns the rows
     (A, b, w, one_sided), J, the task's rhs and λ²."""
+    SAFE_ = SAFE if params is None else params
     pts = ARM.points(q)
     rows, targets, weights, ineq = [], [], [], []
     top = 0.0
@@ -357,6 +358,9 @@ def _oracle_problem(q, target, obstacles_at, link_r, mode: str):
     J = ARM.ee_jacobian(q)
     p, _ = ARM.ee_pose(q)
     rhs = np.concatenate([target.linear_velocity + SAFE.k_e * (target.position - p), np.zeros(3)])  # R_d = R
+    if SAFE_.task_yield:  # the feedback yields by min(1, G a), a the largest obstacle activation (none is a fixture)
+        ff = np.concatenate([target.linear_velocity, np.zeros(3)])
+        rhs = ff + (1.0 - min(1.0, layout.TASK_YIELD_GAIN * top)) * (rhs - ff)
     held = {"I": 0, "II": 2, "III": 3}[mode]
     for k in range(held):
         rows.append(J[3 + k])
@@ -376,12 +380,16 @@ def _gradient(qd, A, b, w, one_sided, J, rhs, lam2) -> np.ndarray:
 
 @pytest.mark.parametrize("backend", ["kernel", "numpy"])
 @pytest.mark.parametrize("mode", ["I", "II", "III"])
-@pytest.mark.parametrize("pull", [0.02, 0.6], ids=["within-bounds", "a-bound-active"])
-def test_the_smooth_command_minimises_the_laws_problem(backend, mode, pull):
+@pytest.mark.parametrize("pull, task_yield", [(0.02, True), (0.02, False), (0.6, False)],
+                         ids=["within-bounds", "within-bounds-no-yield", "a-bound-active"])
+def test_the_smooth_command_minimises_the_laws_problem(backend, mode, pull, task_yield):
     """KKT conditions of min f(q̇) s.t. |q̇_j| ≤ θ̇max, f rebuilt by the oracles: ∇f_j = 0 on free joints,
-    ∇f_j ≤ 0 at +θ̇max and ≥ 0 at −θ̇max. f is strictly convex, so this is the one minimiser."""
+    ∇f_j ≤ 0 at +θ̇max and ≥ 0 at −θ̇max. f is strictly convex, so this is the one minimiser. With the
+    yielding task (the preset's) the sphere within r_min (a = 1) takes the task's feedback away; the
+    bound-active case pulls the end-effector 0.6 m without it, so that the pull reaches a joint's bound."""
+    params = dataclasses.replace(SAFE, task_yield=task_yield)
     pts = ARM.points(Q0)
-    ctrl = Controller(ROBOT, SAFE, mode, backend=backend)
+    ctrl = Controller(ROBOT, params, mode, backend=backend)
     link_r = ctrl._link_r
     up = np.array([0.0, 0.0, 1.0])
     fore = pts[SEGMENTS[FOREARM][0]] + 0.5 * (pts[SEGMENTS[FOREARM][1]] - pts[SEGMENTS[FOREARM][0]])
@@ -392,7 +400,7 @@ def test_the_smooth_command_minimises_the_laws_problem(backend, mode, pull):
     target = Target.hold(p + np.array([pull, 0.0, 0.0]), R)
     obstacles = Obstacles.from_arrays([c for c, _ in spheres], radii=[r for _, r in spheres])
     res = ctrl.step(Q0, target, obstacles)
-    A, b, w, one_sided, J, rhs, lam2 = _oracle_problem(Q0, target, spheres, link_r, mode)
+    A, b, w, one_sided, J, rhs, lam2 = _oracle_problem(Q0, target, spheres, link_r, mode, params)
     assert len(A) >= 2 and res.activation == pytest.approx(w[:2].max() / W, rel=1e-12)
     qd = res.qd_unsaturated
     g = _gradient(qd, A, b, w, one_sided, J, rhs, lam2)
@@ -453,12 +461,15 @@ def test_the_limits_stage_reaches_a_constant_target_in_the_minimum_time_within_t
 def test_a_safe_fixed_pose_run_is_the_same_on_both_backends(monkeypatch):
     """simulate(fixed-pose, safe preset, mode II) through the kernel and through numpy: the same
     trajectory, step by step, to 1e-9. The speed limit is lowered to 1.5 rad/s so that the run engages
-    the law's speed bounds as well as its acceleration reach (at 2 rad/s it peaks at 1.83 rad/s)."""
+    the law's speed bounds as well as its acceleration reach (at 2 rad/s it peaks at 1.83 rad/s). The
+    yielding task is off: with it the arm is pushed ahead of the sphere without pulling back, below the
+    bounds (its backends are compared in tests/test_task_yield.py)."""
     import cobot_avoidance.simulate as simulate_module
     from cobot_avoidance.scenarios import load_scenario
 
     scenario = load_scenario("fixed-pose", preset="safe")
-    scenario = dataclasses.replace(scenario, params=dataclasses.replace(scenario.params, qd_max=1.5, **NO_ENVIRONMENT))
+    scenario = dataclasses.replace(scenario, params=dataclasses.replace(scenario.params, qd_max=1.5, task_yield=False,
+                                                                        **NO_ENVIRONMENT))
     runs = {}
     for backend in ("kernel", "numpy"):
         monkeypatch.setattr(simulate_module, "Controller", functools.partial(Controller, backend=backend))

@@ -81,7 +81,10 @@ def test_the_pandas_safe_command_is_continuous_where_a_pair_engages(backend):
     from cobot_avoidance.layout import REDUNDANT_DAMPING
 
     robot = Robot.load("panda")
-    params = Params.preset("safe", qdd_max=None, qddd_max=None, floor_height=None, self_clearance=False)
+    # (the yielding task off: its own factor, 3 a_v, moves the command by ~6e-7 per 10 µm here, continuous
+    # too, and would hide the damping's jump this test is about)
+    params = Params.preset("safe", qdd_max=None, qddd_max=None, floor_height=None, self_clearance=False,
+                           task_yield=False)
     q = np.array(robot.q0, dtype=float)
     kin = robot.kinematics(q)
     pose = robot.ee_pose(q)

@@ -260,7 +260,8 @@ def test_ur5_solve_is_undamped_away_from_singularities(backend):
     above eps: the command is the undamped least squares J⁻¹ (1 − a)·k_e e to 1e-9, not the floor's
     damped one (which differs by > 1e-7 here): the damping floor leaves 6-joint arms alone."""
     q = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
-    params = Params.preset("safe", floor_height=None, self_clearance=False, qdd_max=None, qddd_max=None)
+    params = Params.preset("safe", floor_height=None, self_clearance=False, qdd_max=None, qddd_max=None,
+                           task_yield=False)  # (the task whole: the damping is what is tested)
     kin, pose = UR5.kinematics(q), UR5.ee_pose(q)
     ctrl = Controller(UR5, params, "I", backend=backend)
     seg = 4
@@ -280,15 +281,16 @@ def test_ur5_solve_is_undamped_away_from_singularities(backend):
 
 def test_params_task_yield_equality_hash_overrides_and_round_trip():
     """The option is part of Params' value: equality, hash, preset overrides, as_dict/from_mapping."""
-    on = Params.preset("safe", task_yield=True)
-    assert on.task_yield is True and on != Params.preset("safe")
-    assert on == dataclasses.replace(Params.preset("safe"), task_yield=True)
-    assert hash(on) == hash(dataclasses.replace(Params.preset("safe"), task_yield=True))
-    assert Params.from_mapping(on.as_dict()) == on
-    assert Params.from_mapping({"preset": "safe+ssm", "task_yield": True}) == Params.preset("safe+ssm", task_yield=True)
+    on, off = Params.preset("safe"), Params.preset("safe", task_yield=False)  # (on in the safe presets)
+    assert on.task_yield is True and off.task_yield is False and on != off
+    assert on == dataclasses.replace(off, task_yield=True)
+    assert hash(on) == hash(dataclasses.replace(off, task_yield=True))
+    assert Params.from_mapping(on.as_dict()) == on and Params.from_mapping(off.as_dict()) == off
+    assert Params.from_mapping({"preset": "safe+ssm", "task_yield": False}) == \
+        Params.preset("safe+ssm", task_yield=False)
     layout_index = layout.PARAMS.index("task_yield")
     assert Controller(UR5, on, backend="kernel")._prm[layout_index] == 1.0
-    assert Controller(UR5, Params.preset("safe"), backend="kernel")._prm[layout_index] == 0.0
+    assert Controller(UR5, off, backend="kernel")._prm[layout_index] == 0.0
 
 
 SCENE = """name = "review5"

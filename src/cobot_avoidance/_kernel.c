@@ -1214,7 +1214,8 @@ typedef struct {
     int mode, avoidance, relative, scale, law, limits, qdd_finite;
     double delay;                               /* limits.reaction_time, [s] (0 without limits) */
     int ssm, iso;                               /* layout.KERNEL_SSM code; radius_model "iso15066" */
-    const double *person;                       /* M + K: 1 for a person's limb (kind "human:*"); NULL: none */
+    const double *person;                       /* M + K: Obstacles.classes(): 1 a person's limb (kind "human:*"),
+                                                   -1 a fixture, 0 else; NULL: none is either */
     const double *decel;                        /* nj: separation.StopData.deceleration, [rad/s^2] */
     double reaction;                            /* T_r of eq. (1): dt + data age + ssm_latency, [s] */
     double region;                              /* controller._region: r_sup, or ISO_RADIUS_MAX with iso15066 [m] */
@@ -1259,8 +1260,10 @@ static void contact_jacobian(const Step *st, Contact *c)
  * controller._iso_radius)
  * -------------------------------------------------------------------------------------------- */
 
-/* Whether obstacle m is a person's limb (kind "human:*"). */
-static int is_person(const Step *st, Py_ssize_t m) { return st->person != NULL && st->person[m] != 0.0; }
+/* Whether obstacle m is a person's limb (kind "human:*": class 1). */
+static int is_person(const Step *st, Py_ssize_t m) { return st->person != NULL && st->person[m] > 0.0; }
+/* Whether obstacle m is a fixture of the cell (obstacles.is_fixture: class -1). */
+static int is_fixture(const Step *st, Py_ssize_t m) { return st->person != NULL && st->person[m] < 0.0; }
 
 /* T_dec = D = max_j |qd_j| / alpha_j of the stop, in [s] (separation._motion_terms). */
 static double stop_duration(const Step *st, const double *qd)
@@ -2098,17 +2101,25 @@ static double yielded(const Contact *c, Contact *const *engaged, int ne)
     return 1.0 - a;
 }
 
+/* laws.task_yield_factor: min(1, TASK_YIELD_GAIN a_v), the share of the task's feedback that yields. */
+static double task_yield_factor(double a)
+{
+    const double y = TASK_YIELD_GAIN * a;
+    return y < 1.0 ? y : 1.0;
+}
+
 /* laws.yielding_task: with Params.task_yield the task's x-dot_d + K e with its feedback yielding to the
- * obstacles pressing the arm, x-dot_d + (1 - a) K e, a the largest a_v of an obstacle's engaged pair
- * (obstacle >= 0); without it x-dot_d + K e unchanged. */
+ * obstacles pressing the arm, x-dot_d + (1 - y) K e, y = task_yield_factor(a), a the largest a_v of an
+ * engaged pair with an obstacle (obstacle >= 0) that is not a fixture; without it x-dot_d + K e unchanged. */
 static void yielding_task(const Step *st, Contact *const *engaged, int ne, double *rhs)
 {
     double a = 0.0;
     for (int i = 0; i < ne && st->prm->task_yield != 0.0; i++)
-        if (engaged[i]->obstacle >= 0 && engaged[i]->activation > a)
+        if (engaged[i]->obstacle >= 0 && !is_fixture(st, engaged[i]->obstacle) && engaged[i]->activation > a)
             a = engaged[i]->activation;
+    const double y = task_yield_factor(a);
     for (int i = 0; i < 6; i++)
-        rhs[i] = a > 0.0 ? st->task.ff[i] + (1.0 - a) * (st->task.xdot[i] - st->task.ff[i]) : st->task.xdot[i];
+        rhs[i] = a > 0.0 ? st->task.ff[i] + (1.0 - y) * (st->task.xdot[i] - st->task.ff[i]) : st->task.xdot[i];
 }
 
 /* laws.smooth_rows: each engaged pair's one-sided repulsion row (and its escape row where blocked),

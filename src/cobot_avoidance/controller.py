@@ -417,7 +417,7 @@ class Controller:
             limits.braking(self._qdd_max, self.robot.acceleration_limit)]), dtype=float)
         self._stop_data = separation.StopData.for_robot(self._qdd_max, p.ssm_stop_latency)
         self._stop_decel = np.ascontiguousarray(self._stop_data.deceleration, dtype=float)  # the kernel's
-        self._person_of: tuple[tuple[str, ...] | None, np.ndarray] = (None, _NO_PERSON)  # kinds -> person flags
+        self._person_of: tuple[tuple | None, np.ndarray] = (None, _NO_PERSON)  # (kinds, counts) -> classes
         self._region = p.r_sup if p.radius_model == "ramp" else separation.ISO_RADIUS_MAX
         self._age = 0.0  # age of this step's obstacle data, in [s] (now − stamp)
         # The kernel's flags: mode, avoidance, relative ramp, scale saturation, law (layout.KERNEL_LAWS; the
@@ -521,7 +521,7 @@ class Controller:
                 raise InputError("q", f"has shape {np.shape(q)}",  # a (1, nv) q would pass there
                                  f"{self.nv} joint angles in rad (the robot's nv)")
             self._prm[_PRM_DATA_AGE] = self._age
-            person = _NO_PERSON if obstacles.kinds is None else self._person_flags(obstacles)
+            person = self._person_flags(obstacles)
             bx = obstacles.boxes
             boxes = _NO_BOXES if bx is None else (bx.centres, bx.rotations, bx.half_extents, bx.velocities,
                                                    bx.angular_velocities)
@@ -588,14 +588,29 @@ class Controller:
         return name
 
     def _person_flags(self, obstacles: Obstacles) -> np.ndarray:
-        """The kernel's person flags, one per obstacle (1.0 for a kind ``human:*``), empty when no
-        obstacle is labelled or monitoring and r = S_p are off; cached for equal ``kinds`` tuples."""
+        """The kernel's obstacle classes, one per obstacle (:meth:`Obstacles.classes`: 1.0 a kind
+        ``human:*``, −1.0 a fixture, 0.0 else), empty when none is a person or a fixture or nothing reads
+        them (monitoring, r = S_p and the yielding task off); cached for equal kinds and counts."""
         kinds = obstacles.kinds
-        if kinds is None or not (self._flags[6] or self._flags[7]):
+        if kinds is None and not (self.params.task_yield and obstacles.boxes is not None):
+            return _NO_PERSON  # spheres and capsules of no kind, or boxes and no yielding task
+        if not (self._flags[6] or self._flags[7] or self.params.task_yield):
             return _NO_PERSON
-        if self._person_of[0] is not kinds and self._person_of[0] != kinds:
-            self._person_of = (kinds, np.array([k.startswith("human:") for k in kinds], dtype=float))
+        key = (kinds, obstacles.n_capsules, obstacles.n_boxes)
+        cached = self._person_of[0]
+        if cached is None or cached[1:] != key[1:] or (cached[0] is not kinds and cached[0] != kinds):
+            codes = obstacles.classes()
+            if not self.params.task_yield:
+                codes = np.maximum(codes, 0.0)  # (fixtures read only by the yielding task)
+            self._person_of = (key, codes if codes.any() else _NO_PERSON)
         return self._person_of[1]
+
+    def _fixtures(self, obstacles: Obstacles) -> np.ndarray | None:
+        """Which obstacles are fixtures, for the yielding task (``None``: none, or it is off)."""
+        if not self.params.task_yield:
+            return None
+        codes = self._person_flags(obstacles)
+        return codes < 0.0 if codes.size else None
 
     def _latch(self, fault: int, flags: int, stamp: float | None, now: float | None) -> int:
         """Update the protective-stop latch with this step's fault; returns the stop code to apply."""
@@ -687,7 +702,8 @@ class Controller:
                                   lambda below: self._contacts(kin, obstacles, below, extra),
                                   lambda below: self._pairs(kin, obstacles, below, extra), task.damping, p.v_rep,
                                   p.r_min, self._region, p.eps, p.lambda_max, bounds, self._qdd_max, p.k_e, p.v_inf,
-                                  p.v_sup, self._delay, reach, self._warm(), task.feedforward, p.task_yield)
+                                  p.v_sup, self._delay, reach, self._warm(), task.feedforward, p.task_yield,
+                                  self._fixtures(obstacles))
         result = self.law.command(law_input)                            # law
         self.last_repulsion = result.repulsion
         qd = result.qd

@@ -42,12 +42,13 @@ and [m/s].
   sent broke them by up to 1 m/s, 6 cm into a still sphere). The floor's and the arm's own margins
   (d_hold = r_min) on a link shrink by the activation of the obstacles pressing that link
   (:func:`yielded`), so that they do not hold it against a limb that comes on. With
-  ``Params.task_yield`` (off in every preset) the task's feedback yields the same way
-  (:func:`yielding_task`): ẋ_e + (1 − a) K e, a the largest obstacle activation, so that an arm a limb
-  pushed off its task does not press back towards the limb: within r_min of it a hold task comes to
-  rest when the limb stops, and recovers as the limb leaves (the reference's own motion ẋ_e goes on;
-  without it, in issue 10's stop test the arm can swing about a still sphere at up to 5 rad/s for a
-  second, pulled back towards its pose; with it, a still obstacle within r_min holds every error).
+  ``Params.task_yield`` (on in the safe presets) the task's feedback yields the same way
+  (:func:`yielding_task`): ẋ_e + (1 − y) K e, y = min(1, 3 a), a the largest activation of an obstacle
+  that is not a fixture (a box, a kind ``"fixture"``), so that an arm a limb pushed off its task does
+  not press back towards the limb: inside the region a hold task comes to rest when the limb stops,
+  and recovers as the limb leaves (the reference's own motion ẋ_e goes on; without it, in issue 10's
+  stop test the arm can swing about a still sphere at up to 5 rad/s for a second, pulled back towards
+  its pose); beside a fixture the task recovers at once.
 * ``"priority"`` (:class:`PriorityLaw`): every movable segment whose capsule has an obstacle within
   its region of influence contributes one repulsion row n_kᵀ J_0p,k q̇ = a_v,k v_rep (its normal
   direction d̂_o only, the tangential motion is left free); the rows are solved as a strict
@@ -87,7 +88,7 @@ from .inverse import damped_pinv, damping_factor
 # NEWTON_ITERATIONS, NEWTON_TOL, ARMIJO and MIN_STEP of the solve; LSTSQ_RCOND of its least-squares
 # systems.
 from .layout import (ARMIJO, LSTSQ_RCOND, MIN_STEP, NEWTON_ITERATIONS, NEWTON_TOL, NJ_MAX, PRIORITY_WEIGHT,
-                     REDUNDANT_DAMPING, SELF_CODE, SMOOTH_MAX_PAIRS)
+                     REDUNDANT_DAMPING, SELF_CODE, SMOOTH_MAX_PAIRS, TASK_YIELD_GAIN)
 
 #: Singular values below this are treated as zero in the exact null-space projectors.
 PROJECTOR_TOL = 1e-9
@@ -162,6 +163,8 @@ class LawInput:
             rest), in [m/s] and [rad/s]; ``None``: taken as zero.
         task_yield: ``Params.task_yield``: the smooth law's task feedback yields to the obstacles
             (:func:`yielding_task`).
+        fixtures: Which obstacles are fixtures of the cell (:func:`obstacles.is_fixture`), one flag per
+            obstacle index; the task does not yield to them. ``None``: none is.
         qdd_max: The joints' acceleration limits, in [rad/s²] (``inf``: none), for feedback terms
             shaped to what the joints can brake (:func:`limits.shaped_gain`).
         delay: How long those terms plan to coast before their braking acts, in [s]
@@ -192,6 +195,7 @@ class LawInput:
     warm: tuple[np.ndarray, np.ndarray] | None = None
     task_feedforward: np.ndarray | None = None
     task_yield: bool = False
+    fixtures: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -476,22 +480,35 @@ def yielded(engaged: Sequence[Contact]) -> list[Contact]:
     return out
 
 
+def task_yield_factor(activation: float) -> float:
+    """How much of the task's feedback yields to an obstacle pair of activation a_v: min(1, G a_v),
+    G = :data:`layout.TASK_YIELD_GAIN` (0 at the border of the region, all of it once a_v >= 1/G)."""
+    return min(1.0, TASK_YIELD_GAIN * activation)
+
+
 def yielding_task(inp: LawInput, engaged: Sequence[Contact]) -> np.ndarray:
     """The task's ẋ_e + K e, in [m/s] and [rad/s]; with ``inp.task_yield`` (``Params.task_yield``) its
     feedback (K e, or its shaped form with acceleration limits: ``task_rhs`` − ẋ_e) yields to the
-    obstacles pressing the arm: ẋ_e + (1 − a) K e, a the largest activation a_v
-    of an obstacle's engaged pair (the floor's and the self pairs' do not count). The reference's own
-    motion ẋ_e goes on (the damper rows keep it from the obstacle); the recovery of the error an
-    obstacle pushed in waits until the obstacle leaves: within r_min of a limb (a_v = 1) the arm stays
-    where it was pushed instead of pressing back towards it (on a hold task it comes to rest when the
-    limb stops), and between r_min and r it recovers at (1 − a) of the CLIK rate. Continuous in the
-    state, as a_v is. The price: a still obstacle within r_min of any link holds every error the arm
-    has (linear-path ends 3.2 mm off its goal with sphere 2 beside the wrist)."""
-    a = max((c.activation for c in engaged if c.obstacle >= 0), default=0.0) if inp.task_yield else 0.0
+    obstacles pressing the arm that may be a person: ẋ_e + (1 − y) K e, y = min(1, G a)
+    (:func:`task_yield_factor`), a the largest activation a_v of an engaged pair with an obstacle that is
+    not a fixture of the cell (``inp.fixtures``; the floor's and the self pairs' do not count either).
+    The reference's own motion ẋ_e goes on (the damper rows keep it from the obstacle); the recovery of
+    the error a limb pushed in waits until the limb leaves: once a >= 1/G the arm stays where it was
+    pushed instead of pressing back towards the limb (on a hold task it comes to rest when the limb
+    stops, issue 10's stop test), and it recovers as the limb leaves. Continuous in the state, as a_v
+    is. A fixture (a still object declared part of the cell: the paper's fixed spheres of Fig. 11, a
+    box) is worked beside: the error it causes is recovered at once. The price: a hand held still
+    within the region holds every error the arm has, and a limb sweeping past carries the arm along
+    (fixed-pose: the arm ends 0.19 m off its pose while the sphere is still beside it)."""
+    if not inp.task_yield:
+        return inp.task_rhs
+    fixed = inp.fixtures
+    a = max((c.activation for c in engaged
+             if c.obstacle >= 0 and (fixed is None or c.obstacle >= len(fixed) or not fixed[c.obstacle])), default=0.0)
     if a <= 0.0:
         return inp.task_rhs
     ff = np.zeros_like(inp.task_rhs) if inp.task_feedforward is None else inp.task_feedforward
-    return ff + (1.0 - a) * (inp.task_rhs - ff)
+    return ff + (1.0 - task_yield_factor(a)) * (inp.task_rhs - ff)
 
 
 def smooth_rows(inp: LawInput, engaged: Sequence[Contact]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

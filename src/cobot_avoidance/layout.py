@@ -131,6 +131,15 @@ LSTSQ_RCOND = 1e-6
 #: swinging at full joint speed). λ = 3.2e-3 keeps the term above LSTSQ_RCOND's cut-off for rows of
 #: weight PRIORITY_WEIGHT; its bias on the task's velocity is λ²/σ² (1e-3 at σ = 0.1).
 REDUNDANT_DAMPING = 1e-5
+#: The smooth law's yielding task (``Params.task_yield``, :func:`cobot_avoidance.laws.yielding_task`): the
+#: task's feedback scales by 1 − min(1, TASK_YIELD_GAIN · a), a the largest activation of a pair with an
+#: obstacle that is not a fixture, so that it is off once a >= 1/3 (d within 42 % of r − r_min inside the
+#: border of the region). With the gain 1 (off only at r_min) an arm the limb had pushed crept back
+#: towards it for up to 1.3 s after the limb stopped (the recovery speed (1 − a) K e falls with the
+#: distance to where a = 1, exponentially at a rate proportional to the yield's slope there); measured
+#: on issue 10's stop test (30 seeds, lagging robot): gain 1: 3 of 30 arms moving later than 0.3 s,
+#: gain 3: 0 (latest 0.19 s), gain 10: 0 (the same figures).
+TASK_YIELD_GAIN = 3.0
 #: Share of a direction's acceleration capacity that one feedback term may plan to use for braking
 #: (the capacity is shared between the task and the repulsion rows), :mod:`cobot_avoidance.limits`.
 BRAKING_SHARE = 0.5
@@ -166,7 +175,8 @@ SIZE = sum(size for _, size in FIELDS)
 KERNEL_CONSTANTS: tuple[str, ...] = ("DIRECTION_EPS", "DROP_RCOND", "RHO_BLOCKED", "MOBILITY_TIE", "DEGENERATE_LENGTH2",
                                      "PARALLEL_TOL", "BOX_TIE", "BOX_FACE_TIE", "PRIORITY_WEIGHT", "SMOOTH_MAX_PAIRS",
                                      "NEWTON_ITERATIONS", "NEWTON_TOL", "ARMIJO", "MIN_STEP", "LSTSQ_RCOND",
-                                     "REDUNDANT_DAMPING", "BRAKING_SHARE", "LIMITED_TOL", "FLOOR_CODE", "SELF_CODE",
+                                     "REDUNDANT_DAMPING", "TASK_YIELD_GAIN", "BRAKING_SHARE", "LIMITED_TOL",
+                                     "FLOOR_CODE", "SELF_CODE",
                                      "IMMOBILE_ROW",
                                      "SELF_GAP_EPS", "SELF_PAIRS_MAX", "SSM_RANGE", "STILL_SPEED", "ISO_RADIUS_MAX",
                                      "WALKING_SPEED_M_S", "REACHING_SPEED_M_S", "REACH_DISTANCE_M")

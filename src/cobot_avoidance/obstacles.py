@@ -34,6 +34,17 @@ if TYPE_CHECKING:
 from .geometry import segment_box_distance, segment_segment_distances
 
 
+#: The kind of a still object declared part of the cell (a fixture: ``[[obstacles]] fixture = true``).
+FIXTURE_KIND = "fixture"
+
+
+def is_fixture(kind: str) -> bool:
+    """Whether an obstacle of this kind is a fixture of the cell, not something that may be a person:
+    a box (shelves, tables, walls), or a kind ``"fixture"`` / ``"fixture:..."``. The safe law's task
+    does not yield to a fixture (``Params.task_yield``): the arm works beside it."""
+    return kind == "box" or kind == FIXTURE_KIND or kind.startswith(FIXTURE_KIND + ":")
+
+
 def _vec3(value, field: str, unit: str) -> np.ndarray:
     try:
         v = np.asarray(value, dtype=float).reshape(-1)
@@ -343,6 +354,12 @@ class Obstacles:
         if self.kinds is not None:
             return self.kinds[k]
         return "sphere" if k < self.n_capsules else "box"
+
+    def classes(self) -> np.ndarray:
+        """(len(self),) one code per obstacle, capsules then boxes: 1.0 a person's limb (kind
+        ``human:*``), −1.0 a fixture of the cell (:func:`is_fixture`), 0.0 anything else."""
+        return np.array([1.0 if k.startswith("human:") else (-1.0 if is_fixture(k) else 0.0)
+                         for k in (self.kind(i) for i in range(len(self)))], dtype=float)
 
     def speed_bounds(self) -> np.ndarray:
         """(len(self),) an upper bound of the speed of any point of each obstacle, in [m/s]: the faster

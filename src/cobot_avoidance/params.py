@@ -49,15 +49,25 @@ SSM_MODES = ("off", "stop", "scale")
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "safe": {"link_radius": "capsule", "law": "smooth", "saturation": "scale", "qdd_max": "robot", "qddd_max": "robot",
-             "floor_height": 0.0, "self_clearance": True},
+             "floor_height": 0.0, "self_clearance": True, "task_yield": True},
     # the safe law with speed and separation monitoring: r from S_p, the task slowed to standstill
     "safe+ssm": {"link_radius": "capsule", "law": "smooth", "saturation": "scale", "qdd_max": "robot",
                  "qddd_max": "robot", "radius_model": "iso15066", "ssm": "scale", "floor_height": 0.0,
-                 "self_clearance": True},
+                 "self_clearance": True, "task_yield": True},
     # the SaRA-like baseline: CLIK alone (never steers), a category-2 stop while S_p is violated
     "ssm-stop": {"link_radius": "capsule", "law": "clik", "saturation": "scale", "qdd_max": "robot",
                  "qddd_max": "robot", "ssm": "stop"},
 }
+
+def _with_preset(name: str, values: dict[str, Any]) -> dict[str, Any]:
+    """The preset's values with ``values`` on top. The preset's own ``task_yield`` goes with its law:
+    a law set over it that does not read it (``Params.preset("safe", law="priority")``) drops it, while
+    ``task_yield = true`` set beside such a law is still an error."""
+    out = {**PRESETS[name], **values}
+    if "task_yield" not in values and out.get("law", "paper") != "smooth":
+        out.pop("task_yield", None)
+    return out
+
 
 #: Allowed range of each real field: (lower, lower is strict, upper), in the field's SI unit.
 #: The upper bounds only reject values that cannot be a setting for an arm (typing mistakes such as
@@ -163,13 +173,16 @@ class Params:
             (:mod:`cobot_avoidance.environment`).
         self_clearance: Whether the law keeps each link from the robot's own non-adjacent link
             capsules (:mod:`cobot_avoidance.environment`); ``False`` in the paper.
-        task_yield: Whether the smooth law's task feedback yields to the obstacles pressing the arm:
-            the task asks ẋ_d plus (1 − a) times its feedback (K e, shaped to the joints' braking when
-            acceleration limits are on), a the largest obstacle activation a_v
-            (:func:`laws.yielding_task`), so that an arm a person pushed off its task waits while they
-            are within r_min instead of pressing back towards them; ``False`` (every preset): the task
-            recovers at the full CLIK rate. Only the smooth law reads it: with another law it is an
-            error rather than silently ignored.
+        task_yield: Whether the smooth law's task feedback yields to the obstacles pressing the arm
+            that may be a person: the task asks ẋ_d plus (1 − y) times its feedback (K e, shaped to the
+            joints' braking when acceleration limits are on), y = min(1, 3 a)
+            (:data:`~cobot_avoidance.layout.TASK_YIELD_GAIN`), a the largest activation a_v of a pair
+            with an obstacle that is not a fixture (:func:`~cobot_avoidance.obstacles.is_fixture`: a box,
+            a kind ``"fixture"``) (:func:`laws.yielding_task`), so that an arm a person pushed off its
+            task waits while they are within the region instead of pressing back towards them. ``True``
+            in the safe presets; ``False``: the task recovers at the full CLIK rate. Only the smooth law
+            reads it: a preset's own value is dropped when another law is set over it, and
+            ``task_yield = true`` beside another law is an error rather than silently ignored.
     """
 
     r_inf: float = 0.09
@@ -249,7 +262,7 @@ class Params:
         """
         if not isinstance(name, str) or name not in PRESETS:
             raise InputError("preset", f"unknown preset {name!r}", suggest(str(name), PRESETS))
-        return cls.from_mapping({**PRESETS[name], **overrides}, prefix="")
+        return cls.from_mapping(_with_preset(name, overrides), prefix="")
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any], base: "Params | None" = None, prefix: str = "params") -> "Params":
@@ -264,7 +277,7 @@ class Params:
             name = values.pop("preset")
             if not isinstance(name, str) or name not in PRESETS:
                 raise InputError(f"{pre}preset", f"unknown preset {name!r}", suggest(str(name), PRESETS))
-            values = {**PRESETS[name], **values}
+            values = _with_preset(name, values)
         for key in values:
             if key not in names:
                 hint = suggest(key, names | {"preset"})

@@ -27,7 +27,7 @@ import pinocchio as pin
 
 from ..controller import OUT_SIZE, Mode
 from ..errors import ImplausibleValueWarning, InputError, check_number, kind_of, suggest
-from ..obstacles import Box, Obstacles, box_set_of
+from ..obstacles import FIXTURE_KIND, Box, Obstacles, box_set_of
 from ..params import Params
 from ..response import RobotResponse
 from ..robot import kinematic_model
@@ -44,8 +44,8 @@ TASK_KEYS = ("kind", "displacement")
 SHAPES = ("sphere", "capsule", "box")
 #: The keys each obstacle shape takes (``shape`` selects one; ``"sphere"`` is the default).
 OBSTACLE_KEYS = {
-    "sphere": ("shape", "position", "velocity", "radius", "until"),
-    "capsule": ("shape", "a", "b", "radius", "velocity", "velocity_a", "velocity_b", "until"),
+    "sphere": ("shape", "position", "velocity", "radius", "until", "fixture"),
+    "capsule": ("shape", "a", "b", "radius", "velocity", "velocity_a", "velocity_b", "until", "fixture"),
     "box": ("shape", "position", "half_extents", "rpy", "velocity", "angular_velocity"),
 }
 
@@ -403,6 +403,16 @@ def _until(ob: dict, pre: str) -> float:
     return check_number(ob["until"], pre + ".until", minimum=0.0, allowed="a time >= 0 s at which it stops")
 
 
+def _kind(ob: dict, pre: str, shape: str) -> str:
+    """The optional ``fixture`` key: ``true`` declares the obstacle part of the cell, not something that
+    may be a person (kind ``"fixture"``: the safe law's task does not yield to it, ``Params.task_yield``)."""
+    fixture = ob.get("fixture", False)
+    if not isinstance(fixture, bool):
+        raise InputError(pre + ".fixture", f"must be true or false, got {kind_of(fixture)}",
+                         "true (part of the cell, not a person) or false (default)")
+    return FIXTURE_KIND if fixture else shape
+
+
 def _obstacle(ob: Any, pre: str) -> ObstacleSpec | CapsuleSpec | BoxSpec:
     """One [[obstacles]] entry: ``shape = "sphere"`` (default), ``"capsule"`` or ``"box"``."""
     if not isinstance(ob, dict):
@@ -417,7 +427,8 @@ def _obstacle(ob: Any, pre: str) -> ObstacleSpec | CapsuleSpec | BoxSpec:
             raise InputError(pre + ".position", "is missing", "3 numbers in m")
         return ObstacleSpec(_position(ob["position"], pre + ".position"),
                             _velocity(ob.get("velocity", zero), pre + ".velocity"),
-                            _radius(ob.get("radius", 0.05), pre + ".radius"), until=_until(ob, pre))
+                            _radius(ob.get("radius", 0.05), pre + ".radius"), kind=_kind(ob, pre, shape),
+                            until=_until(ob, pre))
     if shape == "capsule":
         for key in ("a", "b", "radius"):
             if key not in ob:
@@ -428,7 +439,8 @@ def _obstacle(ob: Any, pre: str) -> ObstacleSpec | CapsuleSpec | BoxSpec:
         va = _velocity(ob.get("velocity", ob.get("velocity_a", zero)), pre + ".velocity_a")
         vb = _velocity(ob["velocity_b"], pre + ".velocity_b") if "velocity_b" in ob else va
         return CapsuleSpec(_position(ob["a"], pre + ".a"), _position(ob["b"], pre + ".b"),
-                           _radius(ob["radius"], pre + ".radius"), va, vb, until=_until(ob, pre))
+                           _radius(ob["radius"], pre + ".radius"), va, vb, kind=_kind(ob, pre, shape),
+                           until=_until(ob, pre))
     for key in ("position", "half_extents"):
         if key not in ob:
             raise InputError(f"{pre}.{key}", "is missing", "a box needs position and half_extents (3 numbers in m)")
