@@ -417,7 +417,7 @@ class Controller:
             limits.braking(self._qdd_max, self.robot.acceleration_limit)]), dtype=float)
         self._stop_data = separation.StopData.for_robot(self._qdd_max, p.ssm_stop_latency)
         self._stop_decel = np.ascontiguousarray(self._stop_data.deceleration, dtype=float)  # the kernel's
-        self._person_of: tuple[tuple | None, np.ndarray] = (None, _NO_PERSON)  # (kinds, counts) -> classes
+        self._person_of: tuple[object, np.ndarray] = (None, _NO_PERSON)  # kinds (or counts) -> classes
         self._region = p.r_sup if p.radius_model == "ramp" else separation.ISO_RADIUS_MAX
         self._age = 0.0  # age of this step's obstacle data, in [s] (now − stamp)
         # The kernel's flags: mode, avoidance, relative ramp, scale saturation, law (layout.KERNEL_LAWS; the
@@ -427,6 +427,9 @@ class Controller:
                        int(p.radius_speed == "relative"), int(p.saturation == "scale"),
                        KERNEL_LAWS.index(p.law) if p.law in KERNEL_LAWS else 0, int(self._limits_on),
                        layout.KERNEL_SSM.index(p.ssm), int(p.radius_model == "iso15066"))
+        #: Whether any phase reads the obstacles' classes (persons: monitoring, r = S_p; fixtures: the
+        #: yielding task).
+        self._reads_classes = bool(self._flags[6] or self._flags[7] or p.task_yield)
         kernel, why = _kernel_for(self.robot, p)
         if backend == "kernel" and kernel is None:
             raise InputError("backend", f"the compiled kernel cannot run this controller: {why}",
@@ -590,18 +593,24 @@ class Controller:
     def _person_flags(self, obstacles: Obstacles) -> np.ndarray:
         """The kernel's obstacle classes, one per obstacle (:meth:`Obstacles.classes`: 1.0 a kind
         ``human:*``, −1.0 a fixture, 0.0 else), empty when none is a person or a fixture or nothing reads
-        them (monitoring, r = S_p and the yielding task off); cached for equal kinds and counts."""
-        kinds = obstacles.kinds
-        if kinds is None and not (self.params.task_yield and obstacles.boxes is not None):
-            return _NO_PERSON  # spheres and capsules of no kind, or boxes and no yielding task
-        if not (self._flags[6] or self._flags[7] or self.params.task_yield):
+        them (monitoring, r = S_p and the yielding task off). Cached: for labelled obstacles by their
+        ``kinds`` tuple (the same object, or an equal one), for unlabelled ones (spheres, boxes) by the
+        counts of each."""
+        if not self._reads_classes:
             return _NO_PERSON
-        key = (kinds, obstacles.n_capsules, obstacles.n_boxes)
+        kinds = obstacles.kinds
+        if kinds is None:  # spheres, then boxes: only the boxes can be fixtures
+            boxes = obstacles.boxes
+            if boxes is None or not self.params.task_yield:
+                return _NO_PERSON
+            key: object = (obstacles.positions.shape[0], len(boxes))
+        else:
+            key = kinds
         cached = self._person_of[0]
-        if cached is None or cached[1:] != key[1:] or (cached[0] is not kinds and cached[0] != kinds):
+        if cached is not key and cached != key:
             codes = obstacles.classes()
             if not self.params.task_yield:
-                codes = np.maximum(codes, 0.0)  # (fixtures read only by the yielding task)
+                codes = np.maximum(codes, 0.0)  # (fixtures are read only by the yielding task)
             self._person_of = (key, codes if codes.any() else _NO_PERSON)
         return self._person_of[1]
 
