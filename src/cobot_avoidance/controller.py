@@ -438,7 +438,7 @@ class Controller:
         if (self.backend == "numpy" and backend == "auto" and p.law in ("priority", "smooth")
                 and p.qdd_max is None and p.qddd_max is None and not self._sources  # floor, self: the paper law acts
                 and p.radius_model == "ramp"):  # (the hand-over test below is on r_sup)
-            kernel, _ = _kernel_for(self.robot, replace(p, law="paper"))
+            kernel, _ = _kernel_for(self.robot, replace(p, law="paper", task_yield=False))  # (only smooth reads it)
             if kernel is not None:
                 self.backend, self._hybrid = "kernel+numpy", True
         self._kernel_step = kernel.step if self.backend != "numpy" else None
