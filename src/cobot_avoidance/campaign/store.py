@@ -138,6 +138,22 @@ class Store:
         if mismatch:
             raise InputError("--resume", f"the campaign in {self.root} was run with {mismatch} here",
                              "the same versions (rows would differ), or a new --out folder")
+        other = self.column_mismatch(spec)
+        if other:  # written by other code under the same version number (its rows would differ too)
+            raise InputError("--resume", f"the campaign in {self.root} has other columns than this code writes "
+                             f"({other})", "a new --out folder")
+
+    def column_mismatch(self, spec: CampaignSpec) -> str | None:
+        """How the columns of the first chunk differ from the ones this code writes for ``spec``
+        (``None``: the same, or no chunk yet)."""
+        import pyarrow.parquet as pq
+
+        from .schema import arrow_schema
+
+        chunks = self.chunk_files()
+        if not chunks:
+            return None
+        return _schema_difference(pq.read_schema(chunks[0]), arrow_schema(spec.obstacles))
 
     def lock(self) -> int:
         """Hold ``DIR/.lock`` until the returned descriptor is closed (or the process ends): a second
@@ -198,6 +214,11 @@ class Store:
         tables = [pq.read_table(p) for p in self.chunk_files()]
         if not tables:
             return None
+        for path, t in zip(self.chunk_files()[1:], tables[1:]):
+            other = _schema_difference(t.schema, tables[0].schema)
+            if other:  # (a resume by code that writes other columns, before check_resume refused it)
+                raise InputError("DIR", f"{path.name} has other columns than the first chunk ({other})",
+                                 "a campaign folder written by one version of the code")
         table = pa.concat_tables(tables)
         return table.sort_by("scenario_index")
 
@@ -205,6 +226,21 @@ class Store:
         """Every row written so far, as dicts, sorted by ``scenario_index``."""
         table = self.read_table()
         return [] if table is None else table.to_pylist()
+
+
+def _schema_difference(ours, theirs) -> str | None:
+    """The first difference between two pyarrow schemas' columns, as text (``None``: the same)."""
+    a = {f.name: str(f.type) for f in ours}
+    b = {f.name: str(f.type) for f in theirs}
+    missing, extra = [k for k in b if k not in a], [k for k in a if k not in b]
+    if missing:
+        return "without " + ", ".join(missing)
+    if extra:
+        return "with " + ", ".join(extra) + " besides"
+    changed = [k for k in a if a[k] != b[k]]
+    if changed:
+        return ", ".join(f"{k} {a[k]} vs {b[k]}" for k in changed)
+    return None
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
