@@ -133,10 +133,10 @@ LSTSQ_RCOND = 1e-6
 REDUNDANT_DAMPING = 1e-5
 #: The smooth law's yielding task (``Params.task_yield``, :func:`cobot_avoidance.laws.yielding_task`): the
 #: task's feedback scales by 1 − min(1, TASK_YIELD_GAIN · a), a the largest activation of a pair with an
-#: obstacle that is not a fixture, so that it is off once a >= 1/3 (d within 42 % of r − r_min inside the
-#: border of the region). With the gain 1 (off only at r_min) an arm the limb had pushed crept back
-#: towards it for up to 1.3 s after the limb stopped (the recovery speed (1 − a) K e falls with the
-#: distance to where a = 1, exponentially at a rate proportional to the yield's slope there); measured
+#: obstacle that is not a fixture, so that it is off once a >= 1/3 (eq. 13: where d − r_min <= (1 − 1/√3)
+#: (r − r_min), the inner 42 % of the band r_min..r). With the gain 1 (off only at r_min) an arm the limb
+#: had pushed crept back towards it for up to 1.3 s after the limb stopped (the recovery speed (1 − a) K e
+#: falls with the distance to where a = 1, exponentially at a rate proportional to the yield's slope there); measured
 #: on issue 10's stop test (30 seeds, lagging robot): gain 1: 3 of 30 arms moving later than 0.3 s,
 #: gain 3: 0 (latest 0.19 s), gain 10: 0 (the same figures).
 TASK_YIELD_GAIN = 3.0
