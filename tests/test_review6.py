@@ -13,6 +13,9 @@ presets' task yields to what may be a person, not to fixtures).
   though the docs say boxes are fixtures;
 * defect 5 (not fixed): the viewer draws linear-path's fixture spheres in the capsules' colour and
   its caption lists "teal: capsules" for a scene of spheres only;
+* defect 6: Obstacles.classes() looped in Python over every obstacle: with task_yield on in the safe
+  presets it runs at every step whose kinds or counts change (a depth camera's cloud), 41 ms a step
+  for 100 000 points and a box instead of 2.4 ms; now vectorized (its values by the rule, here);
 * what held up: the compiled step equals the numpy step with mixed obstacle classes (people,
   fixtures, boxes of any kind, unlabelled spheres and capsules), the class cache follows kinds that
   change between steps with the same counts.
@@ -169,6 +172,29 @@ def test_the_viewer_draws_fixture_spheres_as_spheres():
     assert [str(k) for k in traj.obstacle_kind] == ["sphere", "fixture", "fixture"]
     assert obstacle_style("fixture") == obstacle_style("sphere")  # three spheres, one look
     assert "teal: capsules" not in _caption(traj)
+
+
+# -- defect 6: the classes of a large cloud, every step -----------------------------------------------------
+
+def _class_by_hand(kind: str) -> float:
+    if kind.startswith("human:"):
+        return 1.0
+    return -1.0 if kind in ("box", "fixture") or kind.startswith("fixture:") else 0.0
+
+
+def test_obstacle_classes_of_clouds_and_labelled_sets_follow_the_rule():
+    """Obstacles.classes() (the safe preset reads it every step whose kinds or counts change: a camera's
+    cloud) by its rule, on a cloud with boxes and no labels, and on a combined labelled set."""
+    rng = np.random.default_rng(3)
+    cloud = Obstacles.from_points(rng.uniform(-1.0, 1.0, (500, 3)), 0.01)
+    boxes = Obstacles.of([Box([1.5, 0.0, 0.5], [0.1, 0.1, 0.1]), Box([0.0, 1.5, 0.5], [0.1, 0.2, 0.1])])
+    bare = dataclasses.replace(cloud, boxes=boxes.boxes, index=None)
+    assert bare.kinds is None
+    np.testing.assert_array_equal(bare.classes(), [0.0] * 500 + [-1.0, -1.0])
+    labels = [str(k) for k in rng.choice(KINDS, 40)]
+    mixed = cloud + Obstacles.of([Sphere(rng.normal(size=3), 0.05, kind=k) for k in labels]) + boxes
+    np.testing.assert_array_equal(mixed.classes(), [0.0] * 500 + [_class_by_hand(k) for k in labels] + [-1.0, -1.0])
+    assert Obstacles.empty().classes().shape == (0,)
 
 
 # -- what held up -------------------------------------------------------------------------------------------

@@ -358,8 +358,10 @@ class Obstacles:
     def classes(self) -> np.ndarray:
         """(len(self),) one code per obstacle, capsules then boxes: 1.0 a person's limb (kind
         ``human:*``), −1.0 a fixture of the cell (:func:`is_fixture`), 0.0 anything else."""
-        return np.array([1.0 if k.startswith("human:") else (-1.0 if is_fixture(k) else 0.0)
-                         for k in (self.kind(i) for i in range(len(self)))], dtype=float)
+        if self.kinds is None:  # spheres, then boxes (a camera's cloud: no loop over its points)
+            return np.concatenate([np.zeros(self.n_capsules), np.full(self.n_boxes, -1.0)])
+        code = {k: 1.0 if k.startswith("human:") else (-1.0 if is_fixture(k) else 0.0) for k in set(self.kinds)}
+        return np.fromiter(map(code.__getitem__, self.kinds), dtype=float, count=len(self.kinds))
 
     def speed_bounds(self) -> np.ndarray:
         """(len(self),) an upper bound of the speed of any point of each obstacle, in [m/s]: the faster
