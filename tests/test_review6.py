@@ -149,18 +149,17 @@ def test_a_person_beside_many_fixture_pairs_still_makes_the_task_yield(backend):
 
 # -- defect 4: a box of another label ---------------------------------------------------------------------
 
-@pytest.mark.xfail(strict=True, reason="review6 defect 4: a box is a fixture only when its kind is 'box'; "
-                   "Box(kind='shelf') is class 0 (may be a person), though the docs say boxes are fixtures")
 def test_a_labelled_box_is_still_a_fixture():
-    obs = Obstacles.of([Sphere([1.0, 0.0, 0.0], 0.05), Box([0.5, 0.5, 0.5], [0.1, 0.1, 0.1], kind="shelf")])
-    np.testing.assert_array_equal(obs.classes(), [0.0, -1.0])
+    # review6 defect 4 (fixed: every box is a fixture unless it is a person's)
+    obs = Obstacles.of([Sphere([1.0, 0.0, 0.0], 0.05), Box([0.5, 0.5, 0.5], [0.1, 0.1, 0.1], kind="shelf"),
+                        Box([0.5, 0.5, 0.9], [0.1, 0.1, 0.1], kind="human:chest")])
+    np.testing.assert_array_equal(obs.classes(), [0.0, -1.0, 1.0])
 
 
 # -- defect 5: the viewer's colours and caption ------------------------------------------------------------
 
-@pytest.mark.xfail(strict=True, reason="review6 defect 5: fixture spheres (linear-path's spheres 1 and 2) are "
-                   "drawn in the capsules' colour and the caption lists 'teal: capsules' for spheres only")
 def test_the_viewer_draws_fixture_spheres_as_spheres():
+    """review6 defect 5 (fixed: a fixture's label keeps its shape, "fixture:sphere")."""
     pytest.importorskip("meshcat")
     from cobot_avoidance.scenarios import load_scenario
     from cobot_avoidance.simulate import simulate
@@ -169,8 +168,8 @@ def test_the_viewer_draws_fixture_spheres_as_spheres():
 
     sc = load_scenario("linear-path")
     traj = simulate(dataclasses.replace(sc, duration=0.01), "I", mesh_distance=False)
-    assert [str(k) for k in traj.obstacle_kind] == ["sphere", "fixture", "fixture"]
-    assert obstacle_style("fixture") == obstacle_style("sphere")  # three spheres, one look
+    assert [str(k) for k in traj.obstacle_kind] == ["sphere", "fixture:sphere", "fixture:sphere"]
+    assert obstacle_style("fixture:sphere") == obstacle_style("sphere")  # three spheres, one look
     assert "teal: capsules" not in _caption(traj)
 
 
@@ -258,6 +257,6 @@ def test_the_presets_task_yield_goes_with_its_law_in_a_scenario_file(tmp_path):
                     'law = "priority"\n[[obstacles]]\nposition = [1, 0, 0]\nfixture = true\n')
     sc = load_scenario(str(path))
     assert sc.params.law == "priority" and sc.params.task_yield is False
-    assert sc.obstacles[0].kind == "fixture"
+    assert sc.obstacles[0].kind == "fixture:sphere"
     assert load_scenario(str(path), preset="safe+ssm").params.task_yield is False  # the file's law still applies
     assert json.loads(json.dumps(sc.params.as_dict()))["task_yield"] is False

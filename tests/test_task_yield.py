@@ -174,7 +174,7 @@ def test_obstacle_classes_and_the_scenario_files_fixture_key(tmp_path):
                         Sphere(-np.ones(3), 0.05, kind="human:hand"), Box(np.ones(3), np.full(3, 0.1))])
     np.testing.assert_array_equal(obs.classes(), [0.0, -1.0, 1.0, -1.0])
     linear = load_scenario("linear-path")
-    assert [o.kind for o in linear.obstacles] == ["sphere", "fixture", "fixture"]  # the paper's fixed spheres
+    assert [o.kind for o in linear.obstacles] == ["sphere", "fixture:sphere", "fixture:sphere"]  # the paper's fixed
     text = (tmp_path / "s.toml")
     text.write_text('name = "x"\nrobot = "ur5"\nduration = 0.01\ndt = 0.001\n[[obstacles]]\nposition = [1, 0, 0]\n'
                     'fixture = "yes"\n')

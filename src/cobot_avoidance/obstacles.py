@@ -40,8 +40,10 @@ FIXTURE_KIND = "fixture"
 
 def is_fixture(kind: str) -> bool:
     """Whether an obstacle of this kind is a fixture of the cell, not something that may be a person:
-    a box (shelves, tables, walls), or a kind ``"fixture"`` / ``"fixture:..."``. The safe law's task
-    does not yield to a fixture (``Params.task_yield``): the arm works beside it."""
+    a kind ``"box"``, ``"fixture"`` or ``"fixture:..."`` (a scenario's ``fixture = true`` sphere is
+    ``"fixture:sphere"``). :meth:`Obstacles.classes` also counts every box of another label as a fixture
+    (shelves, tables, walls), unless it is a person's (``"human:*"``). The safe law's task does not
+    yield to a fixture (``Params.task_yield``): the arm works beside it."""
     return kind == "box" or kind == FIXTURE_KIND or kind.startswith(FIXTURE_KIND + ":")
 
 
@@ -357,11 +359,14 @@ class Obstacles:
 
     def classes(self) -> np.ndarray:
         """(len(self),) one code per obstacle, capsules then boxes: 1.0 a person's limb (kind
-        ``human:*``), −1.0 a fixture of the cell (:func:`is_fixture`), 0.0 anything else."""
+        ``human:*``), −1.0 a fixture of the cell (:func:`is_fixture`, and every box that is not a
+        person's), 0.0 anything else."""
         if self.kinds is None:  # spheres, then boxes (a camera's cloud: no loop over its points)
             return np.concatenate([np.zeros(self.n_capsules), np.full(self.n_boxes, -1.0)])
         code = {k: 1.0 if k.startswith("human:") else (-1.0 if is_fixture(k) else 0.0) for k in set(self.kinds)}
-        return np.fromiter(map(code.__getitem__, self.kinds), dtype=float, count=len(self.kinds))
+        out = np.fromiter(map(code.__getitem__, self.kinds), dtype=float, count=len(self.kinds))
+        out[self.n_capsules:] = np.where(out[self.n_capsules:] > 0.0, 1.0, -1.0)  # a box of any label but a person's
+        return out
 
     def speed_bounds(self) -> np.ndarray:
         """(len(self),) an upper bound of the speed of any point of each obstacle, in [m/s]: the faster

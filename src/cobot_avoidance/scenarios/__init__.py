@@ -405,12 +405,12 @@ def _until(ob: dict, pre: str) -> float:
 
 def _kind(ob: dict, pre: str, shape: str) -> str:
     """The optional ``fixture`` key: ``true`` declares the obstacle part of the cell, not something that
-    may be a person (kind ``"fixture"``: the safe law's task does not yield to it, ``Params.task_yield``)."""
+    may be a person (kind ``"fixture:<shape>"``: the safe law's task does not yield to it, ``Params.task_yield``)."""
     fixture = ob.get("fixture", False)
     if not isinstance(fixture, bool):
         raise InputError(pre + ".fixture", f"must be true or false, got {kind_of(fixture)}",
                          "true (part of the cell, not a person) or false (default)")
-    return FIXTURE_KIND if fixture else shape
+    return f"{FIXTURE_KIND}:{shape}" if fixture else shape
 
 
 def _obstacle(ob: Any, pre: str) -> ObstacleSpec | CapsuleSpec | BoxSpec:

@@ -16,7 +16,7 @@ from ..robot import Robot
 from ._meshcat import animation as mc_animation
 from ._meshcat import meshcat, umsgpack
 from .frames import decimate, frame_at, sample_indices, scene_contents, view_of
-from .scene import AnimationSink, CobotScene, LiveSink
+from .scene import AnimationSink, CobotScene, LiveSink, shape_label
 from .style import BACKGROUND_CSS, CAMERA_OFFSET, DEFAULT_FPS
 
 if TYPE_CHECKING:
@@ -97,7 +97,7 @@ def compress_tracks(animation) -> None:
 def _caption(traj: Trajectory, capsules: bool = False) -> str:
     avoid = "avoidance on" if traj.avoidance else "avoidance off"
     contents = scene_contents(traj, capsules)
-    shown = [kind for kind, drawn in zip(contents.kinds, contents.drawn) if drawn]
+    shown = [shape_label(kind) for kind, drawn in zip(contents.kinds, contents.drawn) if drawn]
     legend = ["magenta: spheres" if "sphere" in shown else "",
               "teal: capsules" if any(not (k == "sphere" or k.startswith("human:")) for k in shown) else "",
               "taupe: boxes" if len(contents.box_half_extents) else "",

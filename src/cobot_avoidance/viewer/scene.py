@@ -175,8 +175,15 @@ def _line(points: np.ndarray, color: int):
     return mg.Line(mg.PointsGeometry(pts.T), mg.LineBasicMaterial(color=color, linewidth=2))
 
 
+def shape_label(kind: str) -> str:
+    """The shape part of an obstacle label: ``"fixture:sphere"`` -> ``"sphere"``; others unchanged."""
+    return kind.split(":", 1)[1] if kind.startswith("fixture:") else kind
+
+
 def obstacle_style(kind: str) -> tuple[int, float]:
-    """(colour 0xRRGGBB, opacity) of an obstacle capsule of label ``kind``."""
+    """(colour 0xRRGGBB, opacity) of an obstacle capsule of label ``kind`` (a fixture,
+    ``"fixture:<shape>"``, looks like its shape)."""
+    kind = shape_label(kind)
     if kind == "sphere":
         return OBSTACLE_COLOR, OBSTACLE_OPACITY
     if kind.startswith("human:"):
