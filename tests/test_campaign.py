@@ -524,9 +524,12 @@ def test_the_report_counts_the_rows_and_writes_a_self_contained_page(serial, tmp
         assert f"{k}/{len(mine)} " in out
         worst = min(mine, key=lambda r: r["min_mesh_distance_m"])
         assert cell["min_distance_m"] == worst["min_mesh_distance_m"] and cell["min_distance_seed"] == worst["seed"]
+        arm = sum(bool(r["floor_collided"]) or bool(r["self_collided"]) for r in mine)  # the table or itself
+        assert (cell["arm_runs"], cell["arm_contacts"]) == (len(mine), arm)
+        assert cell["arm_ci"] == pytest.approx(list(wilson_interval(arm, len(mine))))
     deepest = min(r["min_mesh_distance_m"] for r in rows if r["law"] != "none")
     assert summary["worst"][0]["min_mesh_distance_m"] == deepest
-    assert "campaign tiny: 30 of 30 scenarios" in out
+    assert "campaign tiny: 30 of 30 scenarios" in out and "table/self [95 % CI] %" in out
     page = (target / "index.html").read_text()
     sources = re.findall(r'(?:src|href)\s*=\s*"([^"]*)"', page)
     assert len(sources) == 2 and all(s.startswith("data:image/png;base64,") for s in sources)
@@ -612,3 +615,24 @@ def test_fields_the_approach_result_gains_flow_into_the_row(monkeypatch):
     spec = parse_spec(TINY)
     row = ex.run_chunk(spec, [1])[0]
     assert row["pfl_violation"] is True and row["task_progress"] == 0.25 and row["law"] == "paper"
+
+
+def test_the_summary_counts_the_arm_into_the_table_or_itself_and_dashes_rows_without_it():
+    """summarize(): the table/self column over the rows that record it, by hand; rows written before the
+    columns existed give '-' rather than 0 %."""
+    from cobot_avoidance.campaign.report import summarize, table_rows
+
+    def row(seed, floor, own, law="safe"):
+        return {"robot": "ur5", "obstacle": "sphere", "task": "hold", "law": law, "mode": "I", "band": "0-0.5",
+                "band_low_mps": 0.0, "band_high_mps": 0.5, "seed": seed, "collided": False,
+                "min_mesh_distance_m": 0.05, "floor_collided": floor, "self_collided": own}
+
+    rows = [row(0, False, False), row(1, True, False), row(2, False, True), row(3, True, True),
+            row(4, None, None, law="paper"), row(5, None, None, law="paper")]
+    safe, paper = summarize(rows)
+    assert (safe.arm_runs, safe.arm_contacts, safe.arm_rate) == (4, 3, 0.75)
+    assert safe.arm_ci == pytest.approx(wilson_interval(3, 4))
+    assert (paper.arm_runs, paper.arm_contacts, paper.arm_rate) == (0, 0, None)
+    headers, body = table_rows([safe, paper])
+    col = headers.index("table/self [95 % CI] %")
+    assert body[0][col].startswith("3/4 75.0 %") and body[1][col] == "-"

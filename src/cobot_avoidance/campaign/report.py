@@ -65,6 +65,10 @@ class Cell:
     pfl_rate: float | None = None
     pfl_ci: tuple[float, float] | None = None
     task_progress_median: float | None = None
+    arm_runs: int = 0
+    arm_contacts: int = 0
+    arm_rate: float | None = None
+    arm_ci: tuple[float, float] | None = None
     min_distance_m: float | None = None
     min_distance_seed: int | None = None
     min_distance_is_bound: bool = False
@@ -86,6 +90,10 @@ def summarize(rows: Sequence[dict[str, Any]], order: dict[str, list[str]] | None
         if r.get("pfl_violation") is not None:
             cell.pfl_runs += 1
             cell.pfl_violations += bool(r["pfl_violation"])
+        floor, own = r.get("floor_collided"), r.get("self_collided")
+        if floor is not None or own is not None:  # the arm into the table or into itself (rows since issue 10)
+            cell.arm_runs += 1
+            cell.arm_contacts += bool(floor) or bool(own)
         d = r.get("min_mesh_distance_m")
         if d is not None and (cell.min_distance_m is None or d < cell.min_distance_m):
             cell.min_distance_m, cell.min_distance_seed = d, r["seed"]
@@ -101,6 +109,9 @@ def summarize(rows: Sequence[dict[str, Any]], order: dict[str, list[str]] | None
         if cell.pfl_runs:
             cell.pfl_rate = cell.pfl_violations / cell.pfl_runs
             cell.pfl_ci = wilson_interval(cell.pfl_violations, cell.pfl_runs)
+        if cell.arm_runs:
+            cell.arm_rate = cell.arm_contacts / cell.arm_runs
+            cell.arm_ci = wilson_interval(cell.arm_contacts, cell.arm_runs)
         if key in progress:
             cell.task_progress_median = statistics.median(progress[key])
     out = list(cells.values())
@@ -175,12 +186,12 @@ def _varying(cells: Sequence[Cell]) -> list[str]:
 def table_rows(cells: Sequence[Cell]) -> tuple[list[str], list[list[str]]]:
     """Headers and rows of the summary table (text and HTML)."""
     axes = _varying(cells)
-    headers = [*axes, "runs", "collisions [95 % CI] %", "PFL violations [95 % CI] %", "task progress (median)",
-               "min distance [cm] (seed)"]
+    headers = [*axes, "runs", "collisions [95 % CI] %", "PFL violations [95 % CI] %", "table/self [95 % CI] %",
+               "task progress (median)", "min distance [cm] (seed)"]
     body = []
     for c in cells:
         body.append([*(str(getattr(c, a)) for a in axes), str(c.runs), _rate(c.collisions, c.runs, c.collision_ci),
-                     _rate(c.pfl_violations, c.pfl_runs, c.pfl_ci),
+                     _rate(c.pfl_violations, c.pfl_runs, c.pfl_ci), _rate(c.arm_contacts, c.arm_runs, c.arm_ci),
                      "-" if c.task_progress_median is None else f"{c.task_progress_median:.3f}",
                      f"{'>=' if c.min_distance_is_bound else ''}{_cm(c.min_distance_m)} ({c.min_distance_seed})"])
     return headers, body
@@ -212,6 +223,9 @@ LEGEND = """\
 collisions: runs where the obstacle touched the robot's collision meshes, as collided/runs, percent and
 the 95 % Wilson score interval. PFL violations: runs whose contact exceeded the ISO/TS 15066 permissible
 speed, over the runs that have a verdict ('-': the obstacle kind does not judge contacts yet).
+table/self: runs where the robot's collision meshes went below the table top its base stands on or
+touched each other, over the runs that record it ('-': rows written before issue 10's columns); an
+obstacle avoided by driving the arm into the table or into itself was not avoided.
 task progress: fraction of the end-effector path completed ('-': a hold task has no path).
 min distance: the smallest obstacle - mesh distance of the cell (negative: penetration depth) and its
 seed; '>=' marks a lower bound (the meshes are queried only near contact, below 1 cm for the sphere
