@@ -180,6 +180,18 @@ def test_obstacle_classes_and_the_scenario_files_fixture_key(tmp_path):
                     'fixture = "yes"\n')
     with pytest.raises(InputError, match=r"obstacles\[0\]\.fixture: must be true or false"):
         load_scenario(str(text))
+    # a box is a fixture anyway: fixture = true is accepted and changes nothing, false is an error
+    box = 'name = "x"\nrobot = "ur5"\nduration = 0.01\ndt = 0.001\n[[obstacles]]\nshape = "box"\n' \
+          'position = [1, 0, 0]\nhalf_extents = [0.1, 0.1, 0.1]\n'
+    text.write_text(box)
+    plain = load_scenario(str(text))
+    text.write_text(box + "fixture = true\n")
+    again = load_scenario(str(text)).obstacles
+    assert len(again) == len(plain.obstacles) == 1 and again[0].kind == plain.obstacles[0].kind == "box"
+    np.testing.assert_array_equal(again[0].position, plain.obstacles[0].position)
+    text.write_text(box + "fixture = false\n")
+    with pytest.raises(InputError, match=r"obstacles\[0\]\.fixture: a box is always a fixture"):
+        load_scenario(str(text))
 
 
 def test_the_presets_option_goes_with_its_law():

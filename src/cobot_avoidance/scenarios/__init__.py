@@ -46,7 +46,7 @@ SHAPES = ("sphere", "capsule", "box")
 OBSTACLE_KEYS = {
     "sphere": ("shape", "position", "velocity", "radius", "until", "fixture"),
     "capsule": ("shape", "a", "b", "radius", "velocity", "velocity_a", "velocity_b", "until", "fixture"),
-    "box": ("shape", "position", "half_extents", "rpy", "velocity", "angular_velocity"),
+    "box": ("shape", "position", "half_extents", "rpy", "velocity", "angular_velocity", "fixture"),
 }
 
 #: The keys of a ``[[point_clouds]]`` entry.
@@ -441,6 +441,9 @@ def _obstacle(ob: Any, pre: str) -> ObstacleSpec | CapsuleSpec | BoxSpec:
         return CapsuleSpec(_position(ob["a"], pre + ".a"), _position(ob["b"], pre + ".b"),
                            _radius(ob["radius"], pre + ".radius"), va, vb, kind=_kind(ob, pre, shape),
                            until=_until(ob, pre))
+    if _kind(ob, pre, shape) == shape and "fixture" in ob:  # fixture = false on a box
+        raise InputError(pre + ".fixture", "a box is always a fixture of the cell",
+                         "true, or leave it out (a person is given as people, not as boxes)")
     for key in ("position", "half_extents"):
         if key not in ob:
             raise InputError(f"{pre}.{key}", "is missing", "a box needs position and half_extents (3 numbers in m)")
