@@ -211,10 +211,11 @@ class Store:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        tables = [pq.read_table(p) for p in self.chunk_files()]
+        paths = self.chunk_files()
+        tables = [pq.read_table(p) for p in paths]
         if not tables:
             return None
-        for path, t in zip(self.chunk_files()[1:], tables[1:]):
+        for path, t in zip(paths[1:], tables[1:]):
             other = _schema_difference(t.schema, tables[0].schema)
             if other:  # (a resume by code that writes other columns, before check_resume refused it)
                 raise InputError("DIR", f"{path.name} has other columns than the first chunk ({other})",
