@@ -365,7 +365,7 @@ def _oracle_problem(q, target, obstacles_at, link_r, mode: str, params: Params |
     for k in range(held):
         rows.append(J[3 + k])
         targets.append(rhs[3 + k])
-        weights.append(W * top)
+        weights.append(layout.ORIENTATION_WEIGHT * W * top)  # the held rotations, below the repulsion
         ineq.append(False)
     lam2 = damping(float(np.linalg.svd(J, compute_uv=False)[-1]))
     return np.array(rows), np.array(targets), np.array(weights), np.array(ineq), J, rhs, lam2

@@ -100,9 +100,10 @@ def test_task_yield_runs_with_moving_targets_are_the_same_on_both_backends(robot
 
 # A Panda state (found by a random sweep like the test above, the safe preset without its limits stage,
 # mode III): three spheres moving into the arm, one pair at a_v = 1. The solve's Hessian there has a
-# condition number of 3e9 (rows weighted up to PRIORITY_WEIGHT = 1e4 against λ² = REDUNDANT_DAMPING =
-# 1e-5), and the two backends' minimisers differ by 2.8e-9 rad/s on the first step, 5.8e-9 on the second
-# (task_yield off: 2e-9), though both meet the optimality conditions to 5e-12.
+# condition number of 3e9 with the held rotations at PRIORITY_WEIGHT (rows weighted up to 1e4 against
+# λ² = REDUNDANT_DAMPING = 1e-5), and the two backends' minimisers differed by 2.8e-9 rad/s on the first
+# step, 5.8e-9 on the second (task_yield off: 2e-9), though both met the optimality conditions to 5e-12;
+# with them at ORIENTATION_WEIGHT · PRIORITY_WEIGHT, 2.8e8 and 1.2e-10.
 PANDA_III = {
     "q": [0.4482904672151091, -0.6771785865358678, -0.13913301893905558, -1.9513107929179936, 0.36346980900004666,
           1.4587111731025135, 0.5073195048867383],
@@ -148,10 +149,11 @@ def test_panda_ill_conditioned_solve_both_backends_are_optimal(monkeypatch):
     np.testing.assert_allclose(raw["kernel"], raw["numpy"], rtol=0, atol=1e-7)
 
 
-@pytest.mark.xfail(strict=True, reason="review5 defect 1: on the Panda (λ² = REDUNDANT_DAMPING 1e-5 against row "
-                   "weights up to 1e4, cond(H) 3e9) the backends' minimisers differ by 2.8e-9 rad/s, above the "
-                   "1e-9 the project holds them to; both are optimal to 5e-12 (test above)")
 def test_panda_ill_conditioned_solve_is_the_same_on_both_backends_to_1e_9(monkeypatch):
+    """Review5 defect 1, a strict xfail until the held rotations were weighted below the repulsion
+    (layout.ORIENTATION_WEIGHT = 0.01): with their three rows at 1e4 the Hessian's condition number was 3e9
+    and the backends differed by 2.8e-9 rad/s; at 100 it is 2.8e8 and they differ by 1.2e-10 (measured
+    2026-12-14). The cause (rows up to 1e4 against λ² = 1e-5) remains for the repulsion rows themselves."""
     raw, _ = _panda_iii_raw(monkeypatch)
     np.testing.assert_allclose(raw["kernel"], raw["numpy"], rtol=0, atol=1e-9)
 

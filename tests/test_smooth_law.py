@@ -278,3 +278,28 @@ def test_the_floor_and_self_margins_yield_to_an_obstacles_activation():
     for a_v, hold in ((0.6, 0.02), (1.0, 0.0)):
         _, b, _, _ = smooth_rows(inp, [floor, contact(0, 0.04, a_v, None)])
         assert b[0] == pytest.approx(-20.0 * (0.03 - hold)) and b[1] == pytest.approx(-20.0 * 0.04)
+
+
+@pytest.mark.parametrize("mode", ["II", "III"])
+def test_a_row_the_held_rotations_cannot_meet_turns_the_tool(mode):
+    """A repulsion row that only a held rotation can serve (its row n̂ᵀJ_0p is joint 4's, and J = I makes
+    joint 4 the rotation ω_x the mode holds at 0): the minimiser of the law's objective, by hand, is
+    q̇_4 = W a b / (W a + W_o W a + 1 + λ²) — the rotation rows weigh W_o = 0.01 of the repulsion
+    (layout.ORIENTATION_WEIGHT), so P_r gets 99 % of the normal speed b = k_e (d_hold − d) it asks,
+    where equal weights gave it half. The other held rotations and the free joints stay at the task's 0."""
+    from cobot_avoidance.laws import Contact, LawInput, SmoothLaw
+    from cobot_avoidance.layout import ORIENTATION_WEIGHT, PRIORITY_WEIGHT
+
+    assert ORIENTATION_WEIGHT == 0.01
+    n, k_e, d, hold_d, lam2 = 6, 20.0, 0.04, 0.05, 1e-3
+    J0p = np.zeros((3, n))
+    J0p[0, 3] = 1.0  # P_r moves along x only through joint 4, which J = I makes the rotation ω_x
+    contact = Contact(2, 0, d, np.zeros(3), np.zeros(3), J0p, np.array([1.0, 0.0, 0.0]), np.zeros(3), 0.0, 0.1,
+                      1.0, np.zeros(3), hold_d)
+    inp = LawInput(mode, np.eye(6, n), np.zeros(6), np.zeros(n), contact, lambda r: [contact], lambda r: [contact],
+                   lam2, 0.1, 0.05, 0.3, 0.01, 0.1, k_e=k_e)
+    qd = SmoothLaw().command(inp).qd
+    b, W = k_e * (hold_d - d), PRIORITY_WEIGHT
+    assert qd[3] == pytest.approx(W * b / (W + ORIENTATION_WEIGHT * W + 1.0 + lam2), rel=1e-9)
+    assert qd[3] > 0.99 * b  # equal weights: W b / (2 W + 1 + λ²) ≈ b / 2
+    np.testing.assert_allclose(np.delete(qd, 3), 0.0, atol=1e-12)

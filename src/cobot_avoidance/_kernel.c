@@ -2124,7 +2124,7 @@ static void yielding_task(const Step *st, Contact *const *engaged, int ne, doubl
 
 /* laws.smooth_rows: each engaged pair's one-sided repulsion row (and its escape row where blocked),
  * weighted W a_v, the environment's margins yielding to the obstacles' (yielded), then the mode's
- * rotation rows (equalities, weight W max a_v, targets the yielding task's `rhs`). Returns max a_v. */
+ * rotation rows (equalities, weight W_o W max a_v, targets the yielding task's `rhs`). Returns max a_v. */
 static double smooth_rows(const Step *st, Contact *const *engaged, int ne, const double *rhs, Rows *R)
 {
     const int nj = st->ch->nj, held = st->mode == 1 ? 0 : (st->mode == 2 ? 2 : 3);
@@ -2145,7 +2145,7 @@ static double smooth_rows(const Step *st, Contact *const *engaged, int ne, const
     for (int i = 0; i < held && ne > 0; i++, R->count++) {
         memcpy(R->A[R->count], st->k.J + (3 + i) * nj, sizeof(double) * (size_t)nj);
         R->b[R->count] = rhs[3 + i];
-        R->w[R->count] = PRIORITY_WEIGHT * top;
+        R->w[R->count] = ORIENTATION_WEIGHT * PRIORITY_WEIGHT * top;
         R->one_sided[R->count] = 0;
     }
     return top;

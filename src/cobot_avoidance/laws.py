@@ -17,11 +17,16 @@ and [m/s].
   continuous too (no pair switch, no ordering, no projector that appears at once):
 
       min  Σ_k W a_v,k max(0, b_k − n_kᵀ J_0p,k q̇)²             every engaged (segment, obstacle) pair
-         + W max_k(a_v,k) ‖J_o,mode q̇ − ω_mode‖²                  the mode's rotations held, eqs. 15, 17
+         + W_o W max_k(a_v,k) ‖J_o,mode q̇ − ω_mode‖²              the mode's rotations held, eqs. 15, 17
          + ‖J q̇ − (ẋ_e + K e)‖² + λ² ‖q̇‖²                        the CLIK task, eq. (11), damped, eq. (4)
       s.t. |q̇_j| <= θ̇max,  and with pairs engaged  |q̇_j − q̇_prev,j| <= q̈max,j τ
 
-  with W = :data:`PRIORITY_WEIGHT`. Each pair's row is one-sided, a velocity damper: P_r's normal speed
+  with W = :data:`PRIORITY_WEIGHT` and W_o = :data:`ORIENTATION_WEIGHT` (0.01): in modes II and III
+  the held rotations rank between the repulsion and the position task (a row they cannot both meet
+  bends the rotation: the paper's modes hold the orientation at the repulsion's level, and with equal
+  weights a sphere that could be outpaced only by turning the tool got half the normal speed it asked;
+  in issue 10's approach study mode III then met 4 spheres in 200 throws, with W_o = 0.01 one, the
+  one all modes meet, docs/parameters.md). Each pair's row is one-sided, a velocity damper: P_r's normal speed
   must be at least b_k = (the obstacle's approach speed) − k_e (d_k − d_hold) (:func:`row_target`), so
   the link keeps its distance (d_hold grows with the obstacle's speed, like r in Fig. 4a) without being
   pushed away when it need not be: a pose near a still obstacle can be held or reached, and an
@@ -83,12 +88,12 @@ from .geometry import escape_velocity
 from .inverse import damped_pinv, damping_factor
 # The smooth law's constants are declared in layout.py, once for both backends (the compiled step
 # reads them from the generated _layout.h): PRIORITY_WEIGHT, the weight of a fully active repulsion
-# row (and of the mode's rows) against the task, whose pull can bend a fully active row's normal speed
-# by about 1/W of what it asks (1 %); SMOOTH_MAX_PAIRS, the most engaged pairs taken as rows;
-# NEWTON_ITERATIONS, NEWTON_TOL, ARMIJO and MIN_STEP of the solve; LSTSQ_RCOND of its least-squares
-# systems.
+# row against the task, whose pull can bend a fully active row's normal speed by about 1/W of what it
+# asks (1 %); ORIENTATION_WEIGHT, the mode's held rotations' share of it; SMOOTH_MAX_PAIRS, the most
+# engaged pairs taken as rows; NEWTON_ITERATIONS, NEWTON_TOL, ARMIJO and MIN_STEP of the solve;
+# LSTSQ_RCOND of its least-squares systems.
 from .layout import (ARMIJO, LSTSQ_RCOND, MIN_STEP, NEWTON_ITERATIONS, NEWTON_TOL, NJ_MAX, PRIORITY_WEIGHT,
-                     REDUNDANT_DAMPING, SELF_CODE, SMOOTH_MAX_PAIRS, TASK_YIELD_GAIN)
+                     ORIENTATION_WEIGHT, REDUNDANT_DAMPING, SELF_CODE, SMOOTH_MAX_PAIRS, TASK_YIELD_GAIN)
 
 #: Singular values below this are treated as zero in the exact null-space projectors.
 PROJECTOR_TOL = 1e-9
@@ -515,7 +520,8 @@ def smooth_rows(inp: LawInput, engaged: Sequence[Contact]) -> tuple[np.ndarray, 
     """The weighted rows of the smooth law: (A, b, w, one_sided) with rows A (K, n), targets b (K,),
     weights w (K,) and which rows are inequalities A_k q̇ >= b_k: the repulsion row of every engaged
     pair (and its escape row where its direction is blocked), the environment's margins yielding to the
-    obstacles' (:func:`yielded`), then the mode's rotation rows (equalities)."""
+    obstacles' (:func:`yielded`), then the mode's rotation rows (equalities, weight
+    ORIENTATION_WEIGHT · PRIORITY_WEIGHT · max a_v: below the repulsion, above the task)."""
     rows, targets, weights, ineq = [], [], [], []
     for c in yielded(engaged):
         b = row_target(c, inp)
@@ -533,7 +539,7 @@ def smooth_rows(inp: LawInput, engaged: Sequence[Contact]) -> tuple[np.ndarray, 
         top = max(c.activation for c in engaged)
         rows.extend(held)
         targets.extend(inp.task_rhs[3:3 + held.shape[0]])
-        weights.extend([PRIORITY_WEIGHT * top] * held.shape[0])
+        weights.extend([ORIENTATION_WEIGHT * PRIORITY_WEIGHT * top] * held.shape[0])
         ineq.extend([False] * held.shape[0])
     n = inp.J.shape[1]
     return (np.array(rows).reshape(-1, n), np.array(targets, dtype=float), np.array(weights, dtype=float),

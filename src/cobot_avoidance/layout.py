@@ -109,6 +109,15 @@ REACH_DISTANCE_M = 0.5
 #: (and of the mode's rows) against the task; the task can bend a fully active row's normal speed by
 #: about 1/W of what it asks (1 %).
 PRIORITY_WEIGHT = 1e4
+#: The smooth law's held rotation rows of modes II and III weigh ORIENTATION_WEIGHT · PRIORITY_WEIGHT ·
+#: max a_v: above the task (100 : 1 at a_v = 1), below the repulsion rows they share the solve with, so
+#: that a row the two cannot both meet turns the tool rather than letting the obstacle in (the paper holds
+#: the rotations at the repulsion's level). Measured on issue 10's approach study (safe preset, spheres
+#: at 0.1-0.5 m/s, seeds 0:200 / 200:400): mode III contacts with the weight 1: 4 / 3, with 0.01: 1 / 2
+#: (mode II 1 / 2 either way); of the three throws only mode III met (seeds 98, 101, 151), 0.3 still met
+#: 3, 0.1 met 2, 0.01 none. The stop test stays 30 of 30 at rest within 0.3 s in every mode, and
+#: fixed-pose and linear-path are unchanged to 4 digits.
+ORIENTATION_WEIGHT = 0.01
 #: The smooth law takes at most this many engaged (segment, obstacle) pairs as rows: with more, the
 #: ones of largest activation a_v, ties broken by the segment-major order (segment, then obstacle
 #: index), kept in that order. A static capacity for the compiled step; a point cloud engages many.
@@ -173,7 +182,8 @@ SIZE = sum(size for _, size in FIELDS)
 #: The constants above that the compiled step uses (generated into _layout.h, reported back by the
 #: built module as ``_kernel.CONSTANTS`` and checked at import like the result layout).
 KERNEL_CONSTANTS: tuple[str, ...] = ("DIRECTION_EPS", "DROP_RCOND", "RHO_BLOCKED", "MOBILITY_TIE", "DEGENERATE_LENGTH2",
-                                     "PARALLEL_TOL", "BOX_TIE", "BOX_FACE_TIE", "PRIORITY_WEIGHT", "SMOOTH_MAX_PAIRS",
+                                     "PARALLEL_TOL", "BOX_TIE", "BOX_FACE_TIE", "PRIORITY_WEIGHT",
+                                     "ORIENTATION_WEIGHT", "SMOOTH_MAX_PAIRS",
                                      "NEWTON_ITERATIONS", "NEWTON_TOL", "ARMIJO", "MIN_STEP", "LSTSQ_RCOND",
                                      "REDUNDANT_DAMPING", "TASK_YIELD_GAIN", "BRAKING_SHARE", "LIMITED_TOL",
                                      "FLOOR_CODE", "SELF_CODE",
