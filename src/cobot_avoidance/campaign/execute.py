@@ -6,7 +6,8 @@
 * :func:`execute`: the same code for both (``client=None`` runs in this process, serially: the
   reference a distributed run is compared with). Each finished chunk is written at once
   (:meth:`~cobot_avoidance.campaign.store.Store.write_chunk`); on Ctrl-C or SIGTERM the pending
-  tasks are cancelled and :class:`Interrupted` is raised, the chunks written so far staying valid.
+  tasks are cancelled and :class:`Interrupted` is raised, the chunks written so far staying valid
+  (a chunk being written when the signal comes is finished and counted first).
 
 Rows do not depend on where or in which chunk a scenario ran: each is a function of its
 :class:`~cobot_avoidance.campaign.spec.Case` alone (and of the code's versions, checked on every
@@ -276,6 +277,34 @@ def sigterm_as_interrupt() -> Iterator[list[int]]:
         signal.signal(signal.SIGTERM, previous)
 
 
+@contextlib.contextmanager
+def signals_held(seen: list[int]) -> Iterator[None]:
+    """Inside, Ctrl-C and SIGTERM wait: they raise KeyboardInterrupt on exit (recorded in ``seen``), so what
+    the block does (write a chunk and count it) is done whole. A signal ignored or left at its default
+    stays so; outside the main thread nothing changes."""
+    held: list[int] = []
+
+    def hold(signum, frame):
+        held.append(signum)
+
+    previous: dict[int, Any] = {}
+    try:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            handler = signal.getsignal(signum)
+            if callable(handler):  # a Python handler: default_int_handler, sigterm_as_interrupt's
+                previous[signum] = signal.signal(signum, hold)
+    except ValueError:  # not the main thread
+        pass
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    if held:
+        seen.append(held[0])
+        raise KeyboardInterrupt
+
+
 # --- execution -------------------------------------------------------------------------------------
 
 def execute(plan: Plan, client: Any = None, *, workers: int = 1, chunk_size: int | None = None,
@@ -299,6 +328,10 @@ def execute(plan: Plan, client: Any = None, *, workers: int = 1, chunk_size: int
     t0 = time.perf_counter()
 
     def finished(rows: list[dict[str, Any]]) -> None:
+        with signals_held(seen):  # a chunk on disk is a chunk counted: the interrupt message tells the truth
+            record(rows)
+
+    def record(rows: list[dict[str, Any]]) -> None:
         from .schema import to_table
 
         store.write_chunk(to_table(rows, schema))
