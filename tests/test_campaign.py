@@ -62,6 +62,23 @@ def _cli(*args: str) -> list[str]:
     return [sys.executable, "-m", "cobot_avoidance.cli", *args]
 
 
+#: Runs ``python ARGS...`` in place of itself (same pid) with SIGINT at its default first, so that Python
+#: installs its Ctrl-C handler as it does under a terminal. A process started as ``cmd &`` by a
+#: non-interactive shell (a script, a CI step, a tool's shell) has SIGINT ignored; Python keeps an ignored
+#: SIGINT ignored and every child inherits it: the CLI started by the test would then never see the
+#: interrupt and run to its end (exit 0).
+WITH_CTRL_C = ("import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+               "os.execv(sys.executable, [sys.executable, *sys.argv[1:]])")
+
+
+def _sigint_caught(pid: int) -> bool:
+    """Whether process ``pid`` has a handler for SIGINT (Linux: the SigCgt mask in /proc/PID/status)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("SigCgt:"):
+            return bool(int(line.split()[1], 16) >> (signal.SIGINT - 1) & 1)
+    raise AssertionError(f"no SigCgt in /proc/{pid}/status")
+
+
 def _rows(folder: Path) -> list[dict]:
     """The rows of a campaign folder without the timings (the only columns allowed to differ between runs)."""
     rows = Store(folder).read_rows()
@@ -291,6 +308,35 @@ def test_sigterm_raises_keyboard_interrupt_inside_the_execution():
     assert signal.getsignal(signal.SIGTERM) is not None  # restored
 
 
+def test_a_chunk_written_when_ctrl_c_comes_is_counted(tmp_path, monkeypatch):
+    """Ctrl-C right after a chunk's file is in place (before the run has counted it): the chunk is counted,
+    so that the interrupt's summary (the CLI's 'interrupted: N of M scenarios are in DIR') matches the
+    folder."""
+    spec = parse_spec(TINY)
+    write = Store.write_chunk
+    calls = []
+
+    def write_then_ctrl_c(store, table):
+        path = write(store, table)
+        calls.append(path)
+        if len(calls) == 2:
+            signal.raise_signal(signal.SIGINT)  # the handler runs here, in this thread, before the return
+        return path
+
+    monkeypatch.setattr(Store, "write_chunk", write_then_ctrl_c)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)  # Python's own, even if pytest's is not
+    try:
+        with pytest.raises(ex.Interrupted) as info:
+            ex.execute(ex.prepare(spec, TINY, tmp_path / "run", resume=False), None, chunk_size=2)
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    on_disk = Store(tmp_path / "run").read_rows()
+    assert len(calls) == 2 and len(on_disk) == 4  # two chunks of two, nothing after the Ctrl-C
+    assert info.value.signum == signal.SIGINT
+    assert (info.value.summary.chunks, info.value.summary.written) == (2, 4)
+
+
 # --- execution: serial reference, local cluster, remote cluster, interrupt, resume ---------------------
 
 @pytest.fixture(scope="module")
@@ -434,12 +480,14 @@ def test_a_campaign_on_an_existing_cluster_equals_the_serial_run(dask_cluster, t
 
 def test_an_interrupted_campaign_resumes_to_the_serial_rows(dask_cluster, tiny_spec, tmp_path, serial):
     out = tmp_path / "interrupted"
-    proc = subprocess.Popen(_cli("campaign", str(tiny_spec), "--out", str(out), "--scheduler", dask_cluster,
-                                 "--chunk-size", "1"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=_env())
+    # WITH_CTRL_C: whatever SIGINT's disposition in this process (ignored when pytest was started as `cmd &`)
+    cli = [sys.executable, "-c", WITH_CTRL_C, *_cli("campaign", str(tiny_spec), "--out", str(out), "--scheduler",
+                                                    dask_cluster, "--chunk-size", "1")[1:]]
+    proc = subprocess.Popen(cli, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
     try:
         _wait(lambda: len(list((out / "results").glob("chunk-*.parquet"))) >= 2 or proc.poll() is not None, 120,
               "no chunk written")
+        assert proc.poll() is None and _sigint_caught(proc.pid), "the CLI does not catch Ctrl-C"
         proc.send_signal(signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=60)
     finally:
