@@ -132,19 +132,16 @@ def test_safe_preset_collides_10x_less_than_without_avoidance(safe_batch, mode):
 #: 200 throws at <= 0.5 m/s (modes I / II / III; ``cobot-avoid approach --seeds 0:200 --law safe --task hold
 #: --speed 0.1:0.5 --aim beyond-shoulder --redraw-base --lead-time 0``).
 SAFE_RATE_TARGET = {"I": 1, "II": 2, "III": 1}
-#: Measured (2026-12-14): 2 / 1 / 1 of 200 (the yielding task on, the held rotations weighted below the
-#: repulsion, layout.ORIENTATION_WEIGHT; held-out seeds 200:400: 1 / 2 / 2). The pre-issue-10 preset's
-#: 1 / 2 / 1 came with 41 % of its runs driving the arm below the table top or into itself (it knew
-#: neither); today's preset keeps the table and the arm's own links as rows, and a throw that pins a link
-#: against them is a contact.
-SAFE_RATE_MISSED = (
-    "safe preset: 2 / 1 / 1 contacts of 200 throws at <= 0.5 m/s (modes I / II / III; target 1 / 2 / 1): in mode "
-    "I seeds 0 and 188 pin the upper arm between the sphere and the table (issue 10 note)")
+#: Measured (2026-12-14): 1 / 1 / 1 of 200, the same throw (seed 188: a sphere at 0.10 m/s coming down on
+#: the shoulder end of the upper arm, which the law moves down and away until the table stops it);
+#: held-out seeds 200:400: 0 / 2 / 1 (the pre-issue-10 preset's: 0 / 2 / 0). Before the held rotations
+#: weighed below the repulsion (layout.ORIENTATION_WEIGHT) and the floor's margin stopped yielding to the
+#: obstacles' (laws.yielded): 2 / 1 / 4. The pre-issue-10 preset's 1 / 2 / 1 came with 41 % of its runs
+#: driving the arm below the table top or into itself (it knew neither).
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("mode", [pytest.param("I", marks=pytest.mark.xfail(strict=True, reason=SAFE_RATE_MISSED)),
-                                  "II", "III"])
+@pytest.mark.parametrize("mode", ["I", "II", "III"])
 def test_safe_preset_collides_no_more_than_before_issue_10(safe_batch, mode):
     with_ = summarize(safe_batch)[(mode, True)]
     assert with_["runs"] == len(BATCH_SEEDS)

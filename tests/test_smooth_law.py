@@ -253,31 +253,40 @@ def test_the_solve_finds_the_minimiser_within_a_reach_box_around_the_previous_co
     assert min(at_bounds) >= 1 and max(at_bounds) >= 4
 
 
-def test_the_floor_and_self_margins_yield_to_an_obstacles_activation():
-    """laws.smooth_rows' targets by hand (no acceleration limits: the damper is k_e·gap): a floor pair at
-    d = 0.03 m held at r_min = 0.05 m asks the link away at k_e (0.05 − 0.03) = 0.4 m/s alone; with an
-    obstacle's pair engaged at a_v = 0.6 its hold is r_min (1 − 0.6) = 0.02 m, so it lets the link
-    approach at k_e (0.03 − 0.02) = 0.2 m/s; at a_v = 1 the hold is 0 (0.6 m/s). The obstacle's own row
-    is unchanged (still, hold 0: −k_e·d)."""
+def test_the_self_margins_yield_to_an_obstacles_activation_and_the_floors_holds():
+    """laws.smooth_rows' targets by hand (no acceleration limits: the damper is k_e·gap): a self pair of
+    segment 1 with segment 3 at d = 0.03 m held at r_min = 0.05 m asks the links apart at
+    k_e (0.05 − 0.03) = 0.4 m/s alone; with an obstacle's pair engaged at a_v = 0.6 on segment 1 — or on
+    segment 3, the pair's other link — its hold is r_min (1 − 0.6) = 0.02 m, so it lets them approach at
+    k_e (0.03 − 0.02) = 0.2 m/s; at a_v = 1 the hold is 0 (0.6 m/s). The floor's margin does not yield
+    (the table does not move): 0.4 m/s away with the obstacle as without it. The obstacle's own row is
+    unchanged (still, hold 0: −k_e·d)."""
     from cobot_avoidance.environment import FLOOR
     from cobot_avoidance.laws import Contact, LawInput, smooth_rows
+    from cobot_avoidance.layout import SELF_CODE
 
     n = 6
     J0p = np.eye(3, n)
     up = np.array([0.0, 0.0, 1.0])
 
-    def contact(obstacle, d, a_v, hold):
-        return Contact(1, obstacle, d, np.zeros(3), np.zeros(3), J0p, up, np.zeros(3), 0.0, 0.1, a_v,
+    def contact(obstacle, d, a_v, hold, segment=1):
+        return Contact(segment, obstacle, d, np.zeros(3), np.zeros(3), J0p, up, np.zeros(3), 0.0, 0.1, a_v,
                        np.zeros(3), hold)
 
     inp = LawInput("I", np.eye(6, n), np.zeros(6), np.zeros(n), None, lambda d: [], lambda d: [], 1e-3, 0.1,
                    0.05, 0.3, 0.01, 0.1, k_e=20.0)
-    floor = contact(FLOOR, 0.03, 0.8, 0.05)
-    _, b, _, _ = smooth_rows(inp, [floor])
+    own, floor = contact(SELF_CODE - 3, 0.03, 0.8, 0.05), contact(FLOOR, 0.03, 0.8, 0.05)
+    for margin in (own, floor):
+        _, b, _, _ = smooth_rows(inp, [margin])
+        assert b[0] == pytest.approx(20.0 * (0.05 - 0.03))
+    for pressed in (1, 3):
+        for a_v, hold in ((0.6, 0.02), (1.0, 0.0)):
+            _, b, _, _ = smooth_rows(inp, [own, floor, contact(0, 0.04, a_v, None, pressed)])
+            assert b[0] == pytest.approx(-20.0 * (0.03 - hold))  # the self pair yields
+            assert b[1] == pytest.approx(20.0 * (0.05 - 0.03))  # the floor holds r_min
+            assert b[2] == pytest.approx(-20.0 * 0.04)
+    _, b, _, _ = smooth_rows(inp, [own, contact(0, 0.04, 1.0, None, 2)])  # a third segment pressed: no yield
     assert b[0] == pytest.approx(20.0 * (0.05 - 0.03))
-    for a_v, hold in ((0.6, 0.02), (1.0, 0.0)):
-        _, b, _, _ = smooth_rows(inp, [floor, contact(0, 0.04, a_v, None)])
-        assert b[0] == pytest.approx(-20.0 * (0.03 - hold)) and b[1] == pytest.approx(-20.0 * 0.04)
 
 
 @pytest.mark.parametrize("mode", ["II", "III"])

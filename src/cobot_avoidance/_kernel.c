@@ -2084,14 +2084,14 @@ static double *add_row(Rows *R, const double *v, const double *J0p, int nj, doub
     return row;
 }
 
-/* laws.yielded: the factor 1 - a of an environment contact's hold distance, a the largest a_v of an
- * obstacle's pair (obstacle >= 0) among the engaged on the contact's segment or, for a self pair, on its
- * other segment (SELF_CODE - code); 1 for an obstacle's own pair. */
+/* laws.yielded: the factor 1 - a of a self pair's hold distance, a the largest a_v of an obstacle's pair
+ * (obstacle >= 0) among the engaged on either of its segments (the contact's and SELF_CODE - code); 1 for
+ * an obstacle's own pair and for the floor's (the table does not move: its margin holds). */
 static double yielded(const Contact *c, Contact *const *engaged, int ne)
 {
-    if (c->obstacle >= 0)
+    if (c->obstacle > SELF_CODE)
         return 1.0;
-    Py_ssize_t other = c->obstacle <= SELF_CODE ? SELF_CODE - c->obstacle : -1;
+    Py_ssize_t other = SELF_CODE - c->obstacle;
     double a = 0.0;
     for (int i = 0; i < ne; i++) {
         const Contact *e = engaged[i];

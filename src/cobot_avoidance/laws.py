@@ -44,9 +44,10 @@ and [m/s].
   within the reaction time τ (``LawInput.reach``), so the acceleration goes to the rows first and to
   the task with what is left; the last stage alone, tracking a far target joint by joint, spent it on
   whatever each joint lacked most (on the Panda in linear-path the law's rows held while the command
-  sent broke them by up to 1 m/s, 6 cm into a still sphere). The floor's and the arm's own margins
-  (d_hold = r_min) on a link shrink by the activation of the obstacles pressing that link
-  (:func:`yielded`), so that they do not hold it against a limb that comes on. With
+  sent broke them by up to 1 m/s, 6 cm into a still sphere). The arm's own margins (d_hold = r_min)
+  on a link shrink by the activation of the obstacles pressing that link (:func:`yielded`), so that
+  they do not hold it against a limb that comes on; the floor's does not (a link that gives way
+  towards the table is pinned there). With
   ``Params.task_yield`` (on in the safe presets) the task's feedback yields the same way
   (:func:`yielding_task`): ẋ_e + (1 − y) K e, y = min(1, 3 a), a the largest activation of an obstacle
   that is not a fixture (a box, a kind ``"fixture"``), so that an arm a limb pushed off its task does
@@ -460,14 +461,17 @@ def row_target(c: Contact, inp: "LawInput") -> float:
 
 
 def yielded(engaged: Sequence[Contact]) -> list[Contact]:
-    """The engaged contacts with the environment's margins yielding to the obstacles that press the
-    same links: the hold distance of a floor or self pair (obstacle < 0, held at r_min) scaled by
-    1 − a, a the largest activation a_v of an obstacle's pair on the pair's segment (or, for a self
-    pair, on either of its two segments). With no obstacle at those links the arm keeps r_min from the
-    floor and from itself (an obstacle elsewhere, a shelf beside the shoulder, changes nothing); with a
-    limb at r_min of a link (a_v = 1) that link may give way towards the floor or another link down to
-    contact of the capsules (hold 0, which the damper still keeps), instead of the two margins fighting
-    while the limb comes on. Continuous in the state."""
+    """The engaged contacts with the arm's own margins yielding to the obstacles that press the same
+    links: the hold distance of a self pair (obstacle <= SELF_CODE, held at r_min) scaled by 1 − a, a
+    the largest activation a_v of an obstacle's pair on either of its two segments. With no obstacle at
+    those links the arm keeps r_min from itself; with a limb at r_min of a link (a_v = 1) that link may
+    give way towards another link down to contact of the capsules (hold 0, which the damper still
+    keeps), instead of the two margins fighting while the limb comes on (both links move, so there is
+    room on the other side). Continuous in the state. The floor's margin does not yield: the table does
+    not move, and a link that gave way towards it was pinned there by the limb (issue 10's approach
+    study, safe preset, mode I: seeds 0 and 340, the arm pressed 2.8 cm below the table
+    top with the sphere in it; holding r_min, both clear it and mode I meets 2 -> 1 spheres in 200
+    throws, held-out seeds 1 -> 0)."""
     pressed: dict[int, float] = {}
     for c in engaged:
         if c.obstacle >= 0:
@@ -476,10 +480,8 @@ def yielded(engaged: Sequence[Contact]) -> list[Contact]:
         return list(engaged)
     out = []
     for c in engaged:
-        if c.obstacle < 0 and c.hold is not None:
-            a = pressed.get(c.segment, 0.0)
-            if c.obstacle <= SELF_CODE:  # the other link of a self pair: segment SELF_CODE − code
-                a = max(a, pressed.get(SELF_CODE - c.obstacle, 0.0))
+        if c.obstacle <= SELF_CODE and c.hold is not None:  # the other link: segment SELF_CODE − code
+            a = max(pressed.get(c.segment, 0.0), pressed.get(SELF_CODE - c.obstacle, 0.0))
             c = replace(c, hold=c.hold * (1.0 - a)) if a > 0.0 else c
         out.append(c)
     return out
@@ -519,7 +521,7 @@ def yielding_task(inp: LawInput, engaged: Sequence[Contact]) -> np.ndarray:
 def smooth_rows(inp: LawInput, engaged: Sequence[Contact]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The weighted rows of the smooth law: (A, b, w, one_sided) with rows A (K, n), targets b (K,),
     weights w (K,) and which rows are inequalities A_k q̇ >= b_k: the repulsion row of every engaged
-    pair (and its escape row where its direction is blocked), the environment's margins yielding to the
+    pair (and its escape row where its direction is blocked), the arm's own margins yielding to the
     obstacles' (:func:`yielded`), then the mode's rotation rows (equalities, weight
     ORIENTATION_WEIGHT · PRIORITY_WEIGHT · max a_v: below the repulsion, above the task)."""
     rows, targets, weights, ineq = [], [], [], []
