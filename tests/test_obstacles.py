@@ -14,7 +14,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cobot_avoidance import Box, Capsule, Controller, InputError, Obstacles, Params, Robot, Sphere, Target
-from cobot_avoidance.controller import OUT_CYCLE_TIME, OUT_OVERRUN, OUT_SEGMENT, OUT_SIGMA_MIN, OUT_SIZE, OUT_X
+from cobot_avoidance.controller import (OUT_CLEARANCE, OUT_CYCLE_TIME, OUT_DISTANCE, OUT_OBSTACLE, OUT_OVERRUN,
+                                        OUT_SEGMENT, OUT_SIGMA_MIN, OUT_SIZE)
+from cobot_avoidance.link_radii import link_radii
 from cobot_avoidance.geometry import segment_box_distance, segment_segment_distances
 from cobot_avoidance.obstacles import rpy_matrix
 
@@ -303,6 +305,20 @@ def test_kernel_matches_numpy_with_spheres_capsules_and_boxes(scene, mode, radiu
     assert np.array_equal(np.isfinite(a), np.isfinite(b))
     fin = np.isfinite(b)
     scale = np.where(fin, np.maximum(1.0, np.abs(np.where(fin, b, 0.0))), 1.0)
-    tie = a[OUT_SEGMENT] != b[OUT_SEGMENT]
-    f = [i for i in FIELDS if fin[i] and not (tie and i == OUT_X)]
+    if a[OUT_SEGMENT] != b[OUT_SEGMENT] or a[OUT_OBSTACLE] != b[OUT_OBSTACLE]:
+        # A tie of two pairs within rounding (a thin box through two links: both at depth −half thickness,
+        # 3e-17 apart): the paper law's closest-pair rule is discontinuous there, so the commands may differ.
+        # Oracle: both picks are minimal pairs by the obstacles' own distances; the choice-free fields agree.
+        pts = ROBOT.kinematics(q).points
+        seg_a, seg_b = ROBOT.segment_endpoints
+        d, _ = obstacles.distances(pts[seg_a], pts[seg_b])
+        if link_radius == "capsule":
+            d = d - link_radii(ROBOT)[:, None]
+        d = np.where((ROBOT.segment_joints > 0)[:, None], d, np.inf)
+        for out in (a, b):
+            assert d[int(out[OUT_SEGMENT]), int(out[OUT_OBSTACLE])] == pytest.approx(d.min(), abs=1e-12)
+        fields = [OUT_DISTANCE, OUT_CLEARANCE]
+        np.testing.assert_allclose(a[fields], b[fields], rtol=0, atol=1e-12)
+        return
+    f = [i for i in FIELDS if fin[i]]
     np.testing.assert_allclose(a[f] / scale[f], b[f] / scale[f], rtol=0, atol=1e-9)
