@@ -1,0 +1,163 @@
+"""Review 7: the safe preset's held rotations weighted ORIENTATION_WEIGHT (53e1a03) and the floor's margin
+that no longer yields to the obstacles pressing a link (laws.yielded, kernel yielded).
+
+Oracles independent of both backends: the smooth law's problem rebuilt here from tests/oracles.py
+(Pinocchio on a Data of its own, the paper's formulas) for a low UR5 with a sphere above its forearm and
+the forearm's lower end near the table, checked by the optimality conditions (KKT) of the bounded convex
+problem; the floor pair's row held at r_min (not r_min (1 − a)).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from cobot_avoidance import Controller, Obstacles, Params, Robot, Target, layout
+
+from oracles import SEGMENTS, Arm, activation, closest_on_segment, damping
+
+pytestmark = pytest.mark.usefixtures("kernel_built")
+
+ROBOT = Robot.load("ur5")
+ARM = Arm(ROBOT)
+W = layout.PRIORITY_WEIGHT
+#: A low UR5: the upper arm 0.15 rad above horizontal, the forearm tilted 0.1 rad down towards the wrist,
+#: its capsule's lower end 3.3 cm above the table z = 0 (within r_min), the wrist's 5 cm, the tool turned up.
+Q_LOW = np.array([0.0, -0.15, 0.25, -3.1, -2.9, 0.0])
+FOREARM = 4
+#: The smooth law without limits (K e and k_e d unshaped), the floor at z = 0, no self pairs (only the
+#: floor and the obstacle meet on the forearm).
+PARAMS = Params.preset("safe", qdd_max=None, qddd_max=None, self_clearance=False, floor_height=0.0)
+
+
+def _rho(n: np.ndarray, J0p: np.ndarray) -> float:
+    """The mobility of P_r along n (geometry.repulsion_direction's ρ = sqrt(nᵀ G n / tr G), G = J0p J0pᵀ)."""
+    G = J0p @ J0p.T
+    return float(np.sqrt(n @ G @ n / np.trace(G)))
+
+
+def _oracle(q, target, sphere, link_r, mode: str, floor_hold):
+    """The smooth law's rows rebuilt by hand: the still sphere's pair with every movable segment (hold 0,
+    target −k_e d), the floor's pair with every segment whose lower end can move vertically (P_r that end,
+    n̂ = +z, d = z − r_link, r = r_inf for a still P_o, hold ``floor_hold(a)``, a the sphere's a_v on that
+    segment: target k_e (hold − d)), then the
+    mode's held rotations at W_o W max a_v (targets the yielding task's); the task's feedback yields to the
+    sphere by min(1, G a)."""
+    P = PARAMS
+    pts = ARM.points(q)
+    centre, radius = sphere
+    rows, targets, weights, ineq = [], [], [], []
+    top = a_obstacle = 0.0
+    floor_rows = {}
+    for s, (i, j, joint) in enumerate(SEGMENTS):
+        if joint <= 1:  # the base and the shoulder link turn about the vertical only
+            continue
+        p_r, _ = closest_on_segment(pts[i], pts[j], centre)
+        dist = float(np.linalg.norm(p_r - centre))
+        d = dist - radius - link_r[s]
+        a_v = a_seg = activation(d, P.r_inf, P.r_min) if d < P.r_sup else 0.0
+        if a_v > 0.0:
+            n = (p_r - centre) / dist
+            J0p = ARM.point_jacobian(q, joint, p_r)
+            assert _rho(n, J0p) >= layout.RHO_BLOCKED  # not blocked: no escape row
+            rows.append(n @ J0p), targets.append(-P.k_e * d), weights.append(W * a_v), ineq.append(True)
+            top, a_obstacle = max(top, a_v), max(a_obstacle, a_v)
+        low = pts[i] if pts[i][2] < pts[j][2] else pts[j]
+        d = float(low[2]) - link_r[s]
+        a_v = activation(d, P.r_inf, P.r_min)
+        J0p = ARM.point_jacobian(q, joint, low)
+        if d < P.r_sup and a_v > 0.0 and np.abs(J0p[2]).max() > layout.IMMOBILE_ROW:
+            up = np.array([0.0, 0.0, 1.0])
+            assert _rho(up, J0p) >= layout.RHO_BLOCKED
+            gap = d - floor_hold(a_seg)
+            rows.append(J0p[2]), targets.append(-np.sign(gap) * P.k_e * abs(gap)), weights.append(W * a_v)
+            ineq.append(True)
+            top = max(top, a_v)
+            floor_rows[s] = len(rows) - 1
+    J = ARM.ee_jacobian(q)
+    p, _ = ARM.ee_pose(q)
+    rhs = np.concatenate([target.linear_velocity + P.k_e * (target.position - p), np.zeros(3)])  # R_d = R
+    ff = np.concatenate([target.linear_velocity, np.zeros(3)])
+    rhs = ff + (1.0 - min(1.0, layout.TASK_YIELD_GAIN * a_obstacle)) * (rhs - ff)
+    for k in range({"I": 0, "II": 2, "III": 3}[mode]):
+        rows.append(J[3 + k]), targets.append(rhs[3 + k]), weights.append(layout.ORIENTATION_WEIGHT * W * top)
+        ineq.append(False)
+    lam2 = damping(float(np.linalg.svd(J, compute_uv=False)[-1]))
+    return (np.array(rows), np.array(targets), np.array(weights), np.array(ineq), J, rhs, lam2), floor_rows, a_obstacle
+
+
+def _kkt_residual(qd, problem, lo, hi) -> float:
+    """The largest violation of the KKT conditions of min f(q̇) s.t. lo ≤ q̇ ≤ hi, relative to the rows' scale."""
+    A, b, w, one_sided, J, rhs, lam2 = problem
+    r = A @ qd - b
+    r = np.where(one_sided, np.minimum(r, 0.0), r)
+    g = A.T @ (w * r) + J.T @ (J @ qd - rhs) + lam2 * qd
+    scale = np.abs(A.T * w).sum(axis=1) + 1.0
+    g = np.where(((qd >= hi - 1e-12) & (g < 0.0)) | ((qd <= lo + 1e-12) & (g > 0.0)), 0.0, g)
+    return float(np.max(np.abs(g) / scale))
+
+
+def _low_state():
+    """The sphere 2 cm above the forearm's capsule at 60 % of its length (a_v = 1 on the forearm), the tool
+    held where it is."""
+    pts = ARM.points(Q_LOW)
+    link_r = Controller(ROBOT, PARAMS, "I", backend="numpy")._link_r  # the fitted radii, taken as given
+    i, j, _ = SEGMENTS[FOREARM]
+    radius = 0.03
+    centre = pts[i] + 0.6 * (pts[j] - pts[i]) + np.array([0.0, 0.0, link_r[FOREARM] + 0.02 + radius])
+    p, R = ARM.ee_pose(Q_LOW)
+    return link_r, (centre, radius), Target.hold(p, R)
+
+
+@pytest.mark.parametrize("backend", ["kernel", "numpy"])
+@pytest.mark.parametrize("mode", ["I", "II", "III"])
+def test_a_floor_pair_beside_a_pressing_sphere_is_held_at_r_min_in_both_backends(backend, mode):
+    """The floor's pair on the forearm (d ≈ 0.05 m, a_v > 0) and the sphere's on the same link (a_v = 1):
+    the command minimises the problem whose floor row holds r_min (the patch), where that row is active,
+    and not the one whose floor row on the pressed link yields to r_min (1 − a) = 0 (the law before it)."""
+    link_r, sphere, target = _low_state()
+    ctrl = Controller(ROBOT, PARAMS, mode, backend=backend)
+    assert ctrl.backend == backend
+    res = ctrl.step(Q_LOW, target, Obstacles.from_arrays([sphere[0]], radii=[sphere[1]]))
+    qd = res.qd_unsaturated
+    lo, hi = -np.full(6, np.pi), np.full(6, np.pi)
+    holds, floor_rows, a_obstacle = _oracle(Q_LOW, target, sphere, link_r, mode, lambda a: PARAMS.r_min)
+    yields, _, _ = _oracle(Q_LOW, target, sphere, link_r, mode, lambda a: PARAMS.r_min * (1.0 - a))
+    assert FOREARM in floor_rows and a_obstacle == 1.0  # the state is what it claims
+    assert _kkt_residual(qd, holds, lo, hi) < 1e-9
+    A, b = holds[0], holds[1]
+    k = floor_rows[FOREARM]
+    assert b[k] == pytest.approx(PARAMS.k_e * (PARAMS.r_min - 0.0334), abs=0.01)  # asks the forearm up
+    assert A[k] @ qd >= b[k] - 0.01 * abs(b[k])  # and gets it (to the 1 % the task may bend a row)
+    assert _kkt_residual(qd, yields, lo, hi) > 1e-6  # the oracle tells the two laws apart
+
+
+@pytest.mark.parametrize("mode", ["II", "III"])
+def test_the_backends_agree_on_low_poses_with_spheres_pressing_down(mode):
+    """Kernel against numpy (backend="numpy"), the safe preset with its limits, floor and self pairs, on
+    low poses with 1-3 spheres above the forearm and wrist moving down at 0-0.5 m/s (the floor's and the
+    obstacles' pairs on the same links): the command to 1e-9 rad/s."""
+    rng = np.random.default_rng(7007)
+    p = Params.preset("safe")
+    fast, plain = Controller(ROBOT, p, mode, backend="kernel"), Controller(ROBOT, p, mode, backend="numpy")
+    engaged_floor = 0
+    for k in range(40):
+        lift = rng.uniform(-0.35, -0.05)
+        q = np.array([rng.uniform(-1, 1), lift, -lift + rng.uniform(-0.1, 0.3), rng.uniform(-2.2, -1.0),
+                      rng.uniform(-2.0, -1.2), rng.uniform(-1, 1)])
+        pts = ARM.points(q)
+        centres = [pts[4] + rng.uniform(0.2, 1.0) * (pts[5] - pts[4] if rng.random() < 0.6 else pts[6] - pts[4])
+                   + np.array([0.0, 0.0, rng.uniform(0.1, 0.18)]) for _ in range(int(rng.integers(1, 4)))]
+        vel = [np.array([0.0, 0.0, -rng.uniform(0.0, 0.5)]) for _ in centres]
+        obstacles = Obstacles.from_arrays(centres, vel, radii=[0.05] * len(centres))
+        pos, R = ARM.ee_pose(q)
+        target = Target.hold(pos, R)
+        fast._last, plain._last = np.zeros_like(fast._last), np.zeros_like(plain._last)  # from rest
+        a = fast.step(q, target, obstacles).qd_unsaturated.copy()
+        b = plain.step(q, target, obstacles).qd_unsaturated.copy()
+        engaged_floor += any(c.obstacle == layout.FLOOR_CODE and c.activation > 0
+                             for c in plain._extra_contacts(ROBOT.kinematics(q)))
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+    assert engaged_floor >= 10, engaged_floor
