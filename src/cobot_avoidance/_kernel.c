@@ -2041,8 +2041,8 @@ static double hold_distance(double speed, const Prm *p)
 }
 
 /* laws._gap: the approach speed of the obstacle's closest point towards P_r [m/s], and d - d_hold [m]
- * (d_hold: Contact.hold where given, r_min for the floor and self pairs, times `yield` for those:
- * laws.yielded). */
+ * (d_hold: Contact.hold where given, r_min for the floor and self pairs, times `yield` for those: 1 for
+ * the floor's, laws.yielded). */
 static double gap(const Contact *c, const Prm *p, double yield, double *approach)
 {
     *approach = dot3(c->direction, c->velocity);
@@ -2123,7 +2123,7 @@ static void yielding_task(const Step *st, Contact *const *engaged, int ne, doubl
 }
 
 /* laws.smooth_rows: each engaged pair's one-sided repulsion row (and its escape row where blocked),
- * weighted W a_v, the environment's margins yielding to the obstacles' (yielded), then the mode's
+ * weighted W a_v, the self pairs' margins yielding to the obstacles' (yielded), then the mode's
  * rotation rows (equalities, weight W_o W max a_v, targets the yielding task's `rhs`). Returns max a_v. */
 static double smooth_rows(const Step *st, Contact *const *engaged, int ne, const double *rhs, Rows *R)
 {
