@@ -161,3 +161,44 @@ def test_the_backends_agree_on_low_poses_with_spheres_pressing_down(mode):
                              for c in plain._extra_contacts(ROBOT.kinematics(q)))
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
     assert engaged_floor >= 10, engaged_floor
+
+
+# -- a sphere coming down on the forearm of a low arm, which then folds its wrist into it (mode III) -------
+
+def _squeeze_run(mode: str):
+    """The UR5 low (forearm 0.11 m above the table z = 0, tool turned up) holding its pose while a 5 cm
+    sphere comes straight down at 0.45 m/s onto 70 % of the forearm and on through the table plane."""
+    from cobot_avoidance.scenarios import scenario_from_dict
+    from cobot_avoidance.simulate import simulate
+
+    q0 = [0.0, -0.3, 0.4, -3.1, -2.9, 0.0]
+    pts = ARM.points(q0)
+    above = pts[4] + 0.7 * (pts[5] - pts[4]) + np.array([0.0, 0.0, 0.25])
+    sc = scenario_from_dict({"name": "squeeze", "robot": "ur5", "duration": 1.583, "dt": 0.001, "q0": q0,
+                             "task": {"kind": "hold"}, "world": {"floor": 0.0}, "params": {"preset": "safe"},
+                             "obstacles": [{"position": above.tolist(), "velocity": [0.0, 0.0, -0.45], "radius": 0.05}]})
+    return simulate(sc, mode=mode, robot=ROBOT, mesh_distance=False)
+
+
+def _mesh_gap(q, a: str, b: str) -> float:
+    """The distance between two of the UR5's collision meshes at q, in [m], by Coal (0 where they meet)."""
+    import coal
+    import pinocchio as pin
+
+    cm = ROBOT.collision_model
+    data, gdata = ROBOT.model.createData(), pin.GeometryData(cm)
+    pin.updateGeometryPlacements(ROBOT.model, data, cm, gdata, np.asarray(q, dtype=float))
+    i, j = cm.getGeometryId(a), cm.getGeometryId(b)
+    return float(coal.distance(cm.geometryObjects[i].geometry, gdata.oMg[i], cm.geometryObjects[j].geometry,
+                               gdata.oMg[j], coal.DistanceRequest(), coal.DistanceResult()))
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "review7: after a sphere pressed the low forearm down past the table (floor margin held at r_min, the "
+    "held rotations at 0.01 of the floor's row), mode III's recovery folds wrist 3 into the forearm (meshes "
+    "meet at t = 1.48-1.58 s); the capsule pair forearm-wrist 3 is not a self pair (within r_min at q0), so "
+    "nothing holds it. 53e1a03 alone and main 3ccd4d7 keep 1.9 cm between them, and modes I, II 2.0 cm"))
+def test_a_low_forearm_pressed_by_a_sphere_does_not_fold_the_wrist_into_it_in_mode_iii():
+    traj = _squeeze_run("III")
+    gaps = [_mesh_gap(q, "forearm_link_0", "wrist_3_link_0") for q in traj.q[::4]]
+    assert min(gaps) > 0.0, (min(gaps), 4 * int(np.argmin(gaps)))
