@@ -202,3 +202,43 @@ def test_a_low_forearm_pressed_by_a_sphere_does_not_fold_the_wrist_into_it_in_mo
     traj = _squeeze_run("III")
     gaps = [_mesh_gap(q, "forearm_link_0", "wrist_3_link_0") for q in traj.q[::4]]
     assert min(gaps) > 0.0, (min(gaps), 4 * int(np.argmin(gaps)))
+
+
+@pytest.mark.parametrize("mode", ["I", "III"])
+def test_the_backends_agree_where_an_obstacle_presses_one_link_of_a_self_pair(mode):
+    """Kernel against numpy on folded UR5 configurations (a self pair engaged) with a sphere near one of
+    the pair's two links, either one (laws.yielded scales the pair's hold by the larger activation of the
+    two links; the kernel looks the other link up as SELF_CODE − code): the command to 1e-9 rad/s, and the
+    states do press self pairs from both sides."""
+    rng = np.random.default_rng(7100 + len(mode))
+    p = Params.preset("safe", floor_height=None)
+    fast, plain = Controller(ROBOT, p, mode, backend="kernel"), Controller(ROBOT, p, mode, backend="numpy")
+    link_r = plain._link_r
+    sides = {"segment": 0, "other": 0}
+    tried = 0
+    while min(sides.values()) < 8 and tried < 3000:
+        tried += 1
+        q = rng.uniform(-np.pi, np.pi, 6)
+        kin = ROBOT.kinematics(q)
+        selfs = [c for c in plain._extra_contacts(kin) if c.activation > 0 and c.obstacle <= layout.SELF_CODE]
+        if not selfs:
+            continue
+        c = selfs[int(rng.integers(len(selfs)))]
+        side = "segment" if rng.random() < 0.5 else "other"
+        s = c.segment if side == "segment" else layout.SELF_CODE - c.obstacle
+        i, j, _ = SEGMENTS[s]
+        pts = ARM.points(q)
+        centre = pts[i] + rng.uniform(0.0, 1.0) * (pts[j] - pts[i])
+        u = rng.normal(size=3)
+        centre = centre + (link_r[s] + 0.05 + rng.uniform(0.0, 0.04)) * u / np.linalg.norm(u)
+        obstacles = Obstacles.from_arrays([centre], [rng.normal(0.0, 0.3, 3)], radii=[0.05])
+        pressed = {k.segment for k in plain._pairs(kin, obstacles, p.r_sup) if k.activation > 0 and k.obstacle >= 0}
+        if s not in pressed:
+            continue
+        sides[side] += 1
+        pos, R = ARM.ee_pose(q)
+        fast._last, plain._last = np.zeros_like(fast._last), np.zeros_like(plain._last)
+        a = fast.step(q, Target.hold(pos, R), obstacles).qd_unsaturated.copy()
+        b = plain.step(q, Target.hold(pos, R), obstacles).qd_unsaturated.copy()
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+    assert min(sides.values()) >= 8, sides
