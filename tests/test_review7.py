@@ -242,3 +242,66 @@ def test_the_backends_agree_where_an_obstacle_presses_one_link_of_a_self_pair(mo
         b = plain.step(q, Target.hold(pos, R), obstacles).qd_unsaturated.copy()
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
     assert min(sides.values()) >= 8, sides
+
+
+# -- a person's forearm (a bar across the arm) coming down on a low forearm and stopping above it --------
+
+BAR_RADIUS = 0.05
+
+
+def _bar_run(mode: str):
+    """The low UR5 (forearm axis ~0.17 m above the table z = 0) holding its pose while a bar (a capsule of
+    radius 5 cm, 0.6 m long across the arm, along y) comes down at 0.15 m/s onto 40 % of the forearm and
+    stops with its axis 0.20 m above the table (its surface 0.15 m: the forearm's capsule, 0.16 m across,
+    cannot pass below it with r_min to the table, its mesh can). Returns the run and the bar's axis ends
+    over time (a function of t)."""
+    from cobot_avoidance.scenarios import scenario_from_dict
+    from cobot_avoidance.simulate import simulate
+
+    q0 = [0.0, -0.2, 0.3, -3.1, -2.9, 0.0]
+    pts = ARM.points(q0)
+    p = pts[4] + 0.4 * (pts[5] - pts[4])
+    z0, v, stop = float(p[2]) + 0.25, 0.15, 0.20
+    until = (z0 - stop) / v
+    a, b = [float(p[0]), float(p[1]) - 0.3, z0], [float(p[0]), float(p[1]) + 0.3, z0]
+    sc = scenario_from_dict({"name": "bar", "robot": "ur5", "duration": round(until + 1.0, 3), "dt": 0.001,
+                             "q0": q0, "task": {"kind": "hold"}, "world": {"floor": 0.0}, "params": {"preset": "safe"},
+                             "obstacles": [{"shape": "capsule", "a": a, "b": b, "radius": BAR_RADIUS,
+                                            "velocity": [0.0, 0.0, -v], "until": until}]})
+
+    def centre(t: float) -> np.ndarray:
+        return np.array([float(p[0]), float(p[1]), z0 - v * min(t, until)])
+
+    return simulate(sc, mode=mode, robot=ROBOT, mesh_distance=False), centre
+
+
+def _bar_clearance(q, centre: np.ndarray) -> float:
+    """The distance from the UR5's moving collision meshes at q to the bar (a Coal capsule along y through
+    ``centre``, half length 0.3 m), in [m] (negative: penetration depth, Coal's signed distance)."""
+    import coal
+    import pinocchio as pin
+
+    cm = ROBOT.collision_model
+    data, gdata = ROBOT.model.createData(), pin.GeometryData(cm)
+    pin.updateGeometryPlacements(ROBOT.model, data, cm, gdata, np.asarray(q, dtype=float))
+    bar = coal.Capsule(BAR_RADIUS, 0.6)  # (radius, length): Coal's capsule lies along its local z
+    pose = coal.Transform3s(pin.rpy.rpyToMatrix(np.pi / 2, 0.0, 0.0), centre)  # local z -> world -y
+    req = coal.DistanceRequest()
+    req.enable_signed_distance = True
+    best = np.inf
+    for k, g in enumerate(cm.geometryObjects):
+        if g.parentJoint > 0:
+            best = min(best, coal.distance(g.geometry, gdata.oMg[k], bar, pose, req, coal.DistanceResult()))
+    return float(best)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "review7: the floor's margin that no longer yields (laws.yielded) holds the low forearm's capsule r_min "
+    "above the table while the bar presses it down: the two rows, equally weighted, meet halfway and the "
+    "bar's surface comes 1-2 mm into the forearm's mesh; with the margin yielding (53e1a03 alone, main "
+    "3ccd4d7) the forearm went down towards the table and kept 1.7 cm from the bar (and off the table)"))
+@pytest.mark.parametrize("mode", ["I", "III"])
+def test_a_bar_stopping_above_a_low_forearm_does_not_reach_it(mode):
+    traj, centre = _bar_run(mode)
+    clearance = min(_bar_clearance(q, centre(t)) for q, t in zip(traj.q[::10], traj.t[::10]))
+    assert clearance > 0.0, clearance
