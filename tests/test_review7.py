@@ -9,8 +9,6 @@ problem; the floor pair's row held at r_min (not r_min (1 − a)).
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -143,7 +141,7 @@ def test_the_backends_agree_on_low_poses_with_spheres_pressing_down(mode):
     p = Params.preset("safe")
     fast, plain = Controller(ROBOT, p, mode, backend="kernel"), Controller(ROBOT, p, mode, backend="numpy")
     engaged_floor = 0
-    for k in range(40):
+    for _ in range(40):
         lift = rng.uniform(-0.35, -0.05)
         q = np.array([rng.uniform(-1, 1), lift, -lift + rng.uniform(-0.1, 0.3), rng.uniform(-2.2, -1.0),
                       rng.uniform(-2.0, -1.2), rng.uniform(-1, 1)])
@@ -176,7 +174,8 @@ def _squeeze_run(mode: str):
     above = pts[4] + 0.7 * (pts[5] - pts[4]) + np.array([0.0, 0.0, 0.25])
     sc = scenario_from_dict({"name": "squeeze", "robot": "ur5", "duration": 1.583, "dt": 0.001, "q0": q0,
                              "task": {"kind": "hold"}, "world": {"floor": 0.0}, "params": {"preset": "safe"},
-                             "obstacles": [{"position": above.tolist(), "velocity": [0.0, 0.0, -0.45], "radius": 0.05}]})
+                             "obstacles": [{"position": above.tolist(), "velocity": [0.0, 0.0, -0.45],
+                                            "radius": 0.05}]})
     return simulate(sc, mode=mode, robot=ROBOT, mesh_distance=False)
 
 
