@@ -192,7 +192,7 @@ def _mesh_gap(q, a: str, b: str) -> float:
                                gdata.oMg[j], coal.DistanceRequest(), coal.DistanceResult()))
 
 
-@pytest.mark.xfail(strict=True, reason=(
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     "review7: after a sphere pressed the low forearm down past the table (floor margin held at r_min, the "
     "held rotations at 0.01 of the floor's row), mode III's recovery folds wrist 3 into the forearm (meshes "
     "meet at t = 1.48-1.58 s); the capsule pair forearm-wrist 3 is not a self pair (within r_min at q0), so "
@@ -294,7 +294,7 @@ def _bar_clearance(q, centre: np.ndarray) -> float:
     return float(best)
 
 
-@pytest.mark.xfail(strict=True, reason=(
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     "review7: the floor's margin that no longer yields (laws.yielded) holds the low forearm's capsule r_min "
     "above the table while the bar presses it down: the two rows, equally weighted, meet halfway and the "
     "bar's surface comes 1-2 mm into the forearm's mesh; with the margin yielding (53e1a03 alone, main "
