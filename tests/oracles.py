@@ -131,3 +131,11 @@ def activation(d: float, r: float, r_min: float = 0.05) -> float:
 def damping(sigma_min: float, eps: float = 0.05, lambda_max: float = 0.05) -> float:
     """λ² of eq. (4): 0 for σ_min ≥ ε, else (1 − (σ_min/ε)²) λ_max²."""
     return 0.0 if sigma_min >= eps else (1.0 - (sigma_min / eps) ** 2) * lambda_max**2
+
+
+def smooth_gradient(qd, A, b, w, one_sided, J, rhs, lam2) -> np.ndarray:
+    """Half the gradient of the smooth law's objective written out (laws.weighted_solve's f):
+    Σ_eq w (A q̇ − b)² + Σ_ineq w min(0, A q̇ − b)² + ‖J q̇ − rhs‖² + λ²‖q̇‖²."""
+    r = A @ qd - b
+    r = np.where(one_sided, np.minimum(r, 0.0), r)
+    return A.T @ (w * r) + J.T @ (J @ qd - rhs) + lam2 * qd

@@ -30,7 +30,7 @@ from cobot_avoidance.controller import (OUT_ACTIVATION, OUT_CYCLE_TIME, OUT_DIRE
                                         _kernel_for)
 from cobot_avoidance.obstacles import Box, Capsule, Sphere
 
-from oracles import SEGMENTS, Arm, activation, closest_on_segment, damping, segment_distances
+from oracles import SEGMENTS, Arm, activation, closest_on_segment, damping, segment_distances, smooth_gradient
 
 ROBOT = Robot.load("ur5")
 ARM = Arm(ROBOT)
@@ -371,13 +371,6 @@ def _oracle_problem(q, target, obstacles_at, link_r, mode: str, params: Params |
     return np.array(rows), np.array(targets), np.array(weights), np.array(ineq), J, rhs, lam2
 
 
-def _gradient(qd, A, b, w, one_sided, J, rhs, lam2) -> np.ndarray:
-    """Half the gradient of Σ w (A q̇ − b)² (equalities) + Σ w min(0, A q̇ − b)² + ‖J q̇ − rhs‖² + λ²‖q̇‖²."""
-    r = A @ qd - b
-    r = np.where(one_sided, np.minimum(r, 0.0), r)
-    return A.T @ (w * r) + J.T @ (J @ qd - rhs) + lam2 * qd
-
-
 @pytest.mark.parametrize("backend", ["kernel", "numpy"])
 @pytest.mark.parametrize("mode", ["I", "II", "III"])
 @pytest.mark.parametrize("pull, task_yield", [(0.02, True), (0.02, False), (0.6, False)],
@@ -403,7 +396,7 @@ def test_the_smooth_command_minimises_the_laws_problem(backend, mode, pull, task
     A, b, w, one_sided, J, rhs, lam2 = _oracle_problem(Q0, target, spheres, link_r, mode, params)
     assert len(A) >= 2 and res.activation == pytest.approx(w[:2].max() / W, rel=1e-12)
     qd = res.qd_unsaturated
-    g = _gradient(qd, A, b, w, one_sided, J, rhs, lam2)
+    g = smooth_gradient(qd, A, b, w, one_sided, J, rhs, lam2)
     scale = np.abs(A.T * w).sum(axis=1) + 1.0
     at_hi, at_lo = qd >= np.pi - 1e-12, qd <= -np.pi + 1e-12
     free = ~(at_hi | at_lo)
@@ -635,9 +628,7 @@ def _projected_gradient(args, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     A, b, w, one_sided, J, rhs, damping, lo, hi = args
     if J.shape[1] > J.shape[0]:  # the solve's least damping on a redundant arm (laws.solve_damping)
         damping = max(damping, layout.REDUNDANT_DAMPING)
-    r = A @ x - b
-    r = np.where(one_sided, np.minimum(r, 0.0), r)
-    grad = A.T @ (w * r) + J.T @ (J @ x - rhs) + damping * x
+    grad = smooth_gradient(x, A, b, w, one_sided, J, rhs, damping)
     return np.where(((x <= lo) & (grad > 0.0)) | ((x >= hi) & (grad < 0.0)), 0.0, grad), grad
 
 

@@ -22,7 +22,7 @@ from cobot_avoidance import Controller, Obstacles, Params, Robot, Target, laws, 
 from cobot_avoidance.controller import OUT_ACTIVATION, OUT_DISTANCE, OUT_ENGAGED, OUT_QD_RAW, OUT_SPEED_SCALE
 from cobot_avoidance.layout import FLOOR_CODE, SELF_CODE
 from cobot_avoidance.obstacles import Sphere
-from test_kernel_smooth import _spy_on_solve
+from test_kernel_smooth import _projected_gradient, _spy_on_solve
 
 pytestmark = pytest.mark.usefixtures("kernel_built")
 
@@ -138,13 +138,9 @@ def test_panda_ill_conditioned_solve_both_backends_are_optimal(monkeypatch):
     """PANDA_III: both backends' commands meet the first-order conditions of the bounded convex problem
     (projected ½∇f from the solve's rows, written out here, with the damping floor), so the disagreement
     below is the conditioning's, not a wrong minimiser."""
-    raw, (A, b, w, one_sided, J, rhs, damping, lo, hi) = _panda_iii_raw(monkeypatch)
-    lam2 = max(damping, layout.REDUNDANT_DAMPING)
+    raw, args = _panda_iii_raw(monkeypatch)
     for x in raw.values():
-        r = A @ x - b
-        r = np.where(one_sided, np.minimum(r, 0.0), r)
-        grad = A.T @ (w * r) + J.T @ (J @ x - rhs) + lam2 * x
-        projected = np.where(((x <= lo) & (grad > 0.0)) | ((x >= hi) & (grad < 0.0)), 0.0, grad)
+        projected, _ = _projected_gradient(args, x)  # with the redundant arm's damping floor
         assert np.abs(projected).max() < 1e-9
     np.testing.assert_allclose(raw["kernel"], raw["numpy"], rtol=0, atol=1e-7)
 

@@ -14,7 +14,7 @@ import pytest
 
 from cobot_avoidance import Controller, Obstacles, Params, Robot, Target, layout
 
-from oracles import SEGMENTS, Arm, activation, closest_on_segment, damping
+from oracles import SEGMENTS, Arm, activation, closest_on_segment, damping, smooth_gradient
 
 pytestmark = pytest.mark.usefixtures("kernel_built")
 
@@ -89,9 +89,7 @@ def _oracle(q, target, sphere, link_r, mode: str, floor_hold):
 def _kkt_residual(qd, problem, lo, hi) -> float:
     """The largest violation of the KKT conditions of min f(q̇) s.t. lo ≤ q̇ ≤ hi, relative to the rows' scale."""
     A, b, w, one_sided, J, rhs, lam2 = problem
-    r = A @ qd - b
-    r = np.where(one_sided, np.minimum(r, 0.0), r)
-    g = A.T @ (w * r) + J.T @ (J @ qd - rhs) + lam2 * qd
+    g = smooth_gradient(qd, A, b, w, one_sided, J, rhs, lam2)
     scale = np.abs(A.T * w).sum(axis=1) + 1.0
     g = np.where(((qd >= hi - 1e-12) & (g < 0.0)) | ((qd <= lo + 1e-12) & (g > 0.0)), 0.0, g)
     return float(np.max(np.abs(g) / scale))
