@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 
 from cobot_avoidance import Controller, Obstacles, Params, Robot, Target, laws, layout
 from cobot_avoidance.controller import (OUT_ACTIVATION, OUT_CYCLE_TIME, OUT_DIRECTION, OUT_DISTANCE, OUT_ENGAGED,
-                                        OUT_LIMITED,
+                                        OUT_HELD, OUT_JOINT_LIMITED, OUT_LIMITED,
                                         OUT_OBSTACLE, OUT_OVERRUN, OUT_POINT, OUT_QD, OUT_QD_RAW, OUT_QDD, OUT_RADIUS,
                                         OUT_SATURATED, OUT_SEGMENT, OUT_SIGMA_MIN, OUT_SIZE, OUT_WITNESS, OUT_X,
                                         _kernel_for)
@@ -135,13 +135,18 @@ def states(draw):
 #   control point (x = 1 on one segment, x = 0 on the next) only x differs. Elsewhere (an obstacle whose
 #   core crosses two link axes) the pair's own fields differ (obstacle, x, P_r, P_o, d̂_o, r, the law's engaged
 #   pair), and so does
-#   the paper law's command, which acts on that pair alone; the smooth law's does not (every pair is a row).
+#   the paper law's command, which acts on that pair alone, and everything that follows from the command (the
+#   joints the position limits then changed, the bounds the solve ended at); the smooth law's does not (every
+#   pair is a row).
 FIELDS = [i for i in range(OUT_SIZE) if i not in (OUT_SEGMENT, OUT_SIGMA_MIN, OUT_CYCLE_TIME, OUT_OVERRUN)]
 QDD = slice(OUT_QDD, OUT_QDD + 6)
 PAIR_FIELDS = {OUT_OBSTACLE, OUT_X, OUT_RADIUS, OUT_ENGAGED, *range(OUT_POINT, OUT_POINT + 3),
                *range(OUT_WITNESS, OUT_WITNESS + 3), *range(OUT_DIRECTION, OUT_DIRECTION + 3)}
 COMMAND_FIELDS = {OUT_SATURATED, OUT_LIMITED, OUT_ACTIVATION, *range(OUT_QD, OUT_QD + 7),
                   *range(OUT_QD_RAW, OUT_QD_RAW + 7), *range(OUT_QDD, OUT_QDD + 7)}
+#: What a different command changes besides itself: which joints the position limits then held, and at which
+#: bounds the solve ended (bit masks: compared exactly, never against the reference's floor).
+FOLLOWS_COMMAND = COMMAND_FIELDS | {OUT_JOINT_LIMITED, OUT_HELD}
 
 
 def _compared(a: np.ndarray, b: np.ndarray, dt: float, command_follows_pair: bool) -> tuple[list[int], np.ndarray,
@@ -159,7 +164,7 @@ def _compared(a: np.ndarray, b: np.ndarray, dt: float, command_follows_pair: boo
         lo, hi = (a, b) if a[OUT_SEGMENT] < b[OUT_SEGMENT] else (b, a)
         shared = (a[OUT_OBSTACLE] == b[OUT_OBSTACLE] and hi[OUT_SEGMENT] - lo[OUT_SEGMENT] == 1
                   and lo[OUT_X] == 1.0 and hi[OUT_X] == 0.0)
-        skip = {OUT_X} if shared else PAIR_FIELDS | (COMMAND_FIELDS if command_follows_pair else set())
+        skip = {OUT_X} if shared else PAIR_FIELDS | (FOLLOWS_COMMAND if command_follows_pair else set())
     return [i for i in FIELDS if finite[i] and i not in skip], a, b, scale
 
 
