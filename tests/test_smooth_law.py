@@ -312,3 +312,45 @@ def test_a_row_the_held_rotations_cannot_meet_turns_the_tool(mode):
     assert qd[3] == pytest.approx(W * b / (W + ORIENTATION_WEIGHT * W + 1.0 + lam2), rel=1e-9)
     assert qd[3] > 0.99 * b  # equal weights: W b / (2 W + 1 + λ²) ≈ b / 2
     np.testing.assert_allclose(np.delete(qd, 3), 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "kernel"])
+def test_a_persons_slow_hand_is_kept_at_r_min_a_slow_objects_is_not(backend):
+    """A point 3 cm from the forearm's capsule (inside r_min = 5 cm), creeping towards it at 0.05 m/s,
+    below v_inf = 0.1 m/s, the arm holding its pose. A plain object that slow is let in (the damper's
+    hold ramps to 0 at v_inf, laws.hold_distance): the command is zero. A person's hand (kind
+    ``human:*``) is held at r_min whatever its speed: by finite differences of the capsule distance
+    (tests/oracles.py), the forearm moves away at the damper's b = 0.05 + k_e (r_min − d) = 0.45 m/s,
+    less the task's share of the weighted solve (weight 1 against W = 100: within 1 %)."""
+    from test_kernel_smooth import safe_params
+
+    from cobot_avoidance.obstacles import Sphere
+    from oracles import SEGMENTS, Arm, segment_distances
+
+    robot, arm = ROBOT, Arm(ROBOT)
+    params = safe_params(qdd_max=None, qddd_max=None)  # the law's command is the command sent
+    link_r = RADII  # the fitted capsules, taken as given
+    points = arm.points(Q0)
+    i, j, _ = SEGMENTS[4]  # the forearm C1-D
+    axis = points[j] - points[i]
+    u = np.cross(axis, [0.0, 0.0, 1.0])
+    u /= np.linalg.norm(u)
+    d, speed = 0.03, 0.05
+    centre = points[i] + 0.5 * axis + (link_r[4] + d) * u
+    distances = segment_distances(points, centre[None], 0.0, link_r)[:, 0]
+    assert distances[4] == pytest.approx(d) and np.delete(distances, 4).min() > 0.15  # only the forearm's pair
+    assert speed < params.v_inf and d < params.r_min
+    p, R = arm.ee_pose(Q0)
+    h = 1e-6
+
+    def rate(kind: str) -> tuple[float, np.ndarray]:
+        ctrl = Controller(robot, params, "I", backend=backend)
+        qd = ctrl.step(Q0, Target.hold(p, R), Obstacles.of([Sphere(centre, 0.0, -speed * u, kind=kind)])).qd.copy()
+        after = segment_distances(arm.points(Q0 + h * qd), centre[None], 0.0, link_r)[4, 0]
+        return (after - distances[4]) / h, qd
+
+    ddot, qd = rate("sphere")
+    np.testing.assert_allclose(qd, 0.0, atol=1e-12)
+    ddot, _ = rate("human:hand_finger")
+    b = speed + params.k_e * (params.r_min - d)
+    assert 0.99 * b <= ddot <= b * (1.0 + 1e-6)

@@ -147,7 +147,11 @@ def test_between_r_min_and_r_the_command_is_the_damped_least_squares_of_the_yiel
 def test_beside_a_still_fixture_the_task_pulls_the_arm_back_in_full(backend):
     """The scene of the r_min test with the sphere declared a fixture (kind "fixture"): the task does not
     yield to it, so the command is the one with the option off (the damper asks nothing of a still
-    obstacle the link does not approach), and a box is a fixture too (Obstacles.classes)."""
+    obstacle the link does not approach), and a box is a fixture too (Obstacles.classes). A person's
+    hand there, still, 3 cm from the forearm: the task yields to it, and the damper holds it at r_min
+    whatever its speed (laws.hold_distance): the forearm moves straight away from it (the capsule
+    distance's rate by finite differences, oracles), neither pulled towards the target beside it nor
+    left inside r_min."""
     centre, radius = _sphere_above_forearm(0.03)
     p, R = ARM.ee_pose(Q0)
     target = Target.hold(p + np.array([0.0, 0.05, 0.0]), R)
@@ -158,9 +162,21 @@ def test_beside_a_still_fixture_the_task_pulls_the_arm_back_in_full(backend):
     expected = off.step(Q0, target, Obstacles.from_arrays([centre], radii=[radius])).qd
     assert np.linalg.norm(expected) > 0.1
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
-    person = dataclasses.replace(fixture, kinds=("human:hand",))  # a person's hand there: no command
-    np.testing.assert_allclose(Controller(ROBOT, SAFE, "I", backend=backend).step(Q0, target, person).qd, 0.0,
-                               atol=1e-12)
+    person = dataclasses.replace(fixture, kinds=("human:hand",))
+    qd = Controller(ROBOT, SAFE, "I", backend=backend).step(Q0, target, person).qd
+    link_r = Controller(ROBOT, SAFE, "I", backend="numpy")._link_r
+    h = 1e-6
+
+    def distance(q: np.ndarray) -> float:
+        p_ = ARM.points(q)
+        nearest, _ = closest_on_segment(p_[SEGMENTS[FOREARM][0]], p_[SEGMENTS[FOREARM][1]], centre)
+        return float(np.linalg.norm(centre - nearest) - radius - link_r[FOREARM])
+
+    assert distance(Q0) == pytest.approx(0.03)
+    away = (distance(Q0 + h * qd) - distance(Q0)) / h
+    b = SAFE.k_e * (SAFE.r_min - 0.03)  # the damper's target, m/s (a still hand: no approach speed)
+    assert 0.99 * b <= away <= b * (1.0 + 1e-6)  # the task, fully yielded, asks 0 with weight 1 against W
+    assert np.linalg.norm(qd - expected) > 0.1  # not the pull of the fixture's case
 
 
 def test_obstacle_classes_and_the_scenario_files_fixture_key(tmp_path):

@@ -1515,7 +1515,8 @@ static double iso_radius_bound(const Step *st, int s, Py_ssize_t m)
 /* controller._contact without the direction: P_r at x on segment s, obstacle m's witness P_o, its
  * normal and velocity (relative to P_r under the previous command with radius_speed "relative", which
  * needs J_0p; otherwise contact_jacobian computes it when the contact is used), r (Fig. 4a, or
- * iso_radius with radius_model "iso15066") and a_v (eq. 13; 0 with avoidance off). */
+ * iso_radius with radius_model "iso15066"), a_v (eq. 13; 0 with avoidance off) and the hold distance
+ * (r_min for a person's limb, whatever its speed; else from P_o's speed: laws.hold_distance). */
 static void contact(const Step *st, int s, Py_ssize_t m, double distance, double x, Contact *c)
 {
     const int nj = st->ch->nj;
@@ -1523,7 +1524,7 @@ static void contact(const Step *st, int s, Py_ssize_t m, double distance, double
     c->obstacle = m;
     c->distance = distance;
     c->x = x;
-    c->hold = -1.0;
+    c->hold = is_person(st, m) ? st->prm->r_min : -1.0; /* a person: r_min (laws.hold_distance) */
     c->order = pair_order(st, s, m);
     for (int i = 0; i < 3; i++)
         c->point[i] = st->sg.a[s][i] + x * st->sg.dl[s][i];

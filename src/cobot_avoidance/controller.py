@@ -427,9 +427,9 @@ class Controller:
                        int(p.radius_speed == "relative"), int(p.saturation == "scale"),
                        KERNEL_LAWS.index(p.law) if p.law in KERNEL_LAWS else 0, int(self._limits_on),
                        layout.KERNEL_SSM.index(p.ssm), int(p.radius_model == "iso15066"))
-        #: Whether any phase reads the obstacles' classes (persons: monitoring, r = S_p; fixtures: the
-        #: yielding task).
-        self._reads_classes = bool(self._flags[6] or self._flags[7] or p.task_yield)
+        #: Whether any phase reads the obstacles' classes (persons: monitoring, r = S_p, the smooth law's
+        #: hold distance; fixtures: the yielding task).
+        self._reads_classes = bool(self._flags[6] or self._flags[7] or p.task_yield or p.law == "smooth")
         kernel, why = _kernel_for(self.robot, p)
         if backend == "kernel" and kernel is None:
             raise InputError("backend", f"the compiled kernel cannot run this controller: {why}",
@@ -837,7 +837,14 @@ class Controller:
             r = safety_radius(float(np.linalg.norm(speed_vec)), p)                  # shaping, Fig. 4a
         a_v = activation(distance, r, p.r_min) if self.avoidance else 0.0
         direction, esc, w = repulsion_direction(normal, b - a, J0p, speed_vec)
-        return laws.Contact(s, m, distance, point, witness, J0p, direction, esc, w, r, a_v, speed_vec)
+        hold = p.r_min if self._is_person(obstacles, m) else None   # a person: r_min (laws.hold_distance)
+        return laws.Contact(s, m, distance, point, witness, J0p, direction, esc, w, r, a_v, speed_vec, hold=hold)
+
+    def _is_person(self, obstacles: Obstacles, m: int) -> bool:
+        """Whether obstacle ``m`` is a person's limb (kind ``human:*``) as the step's phases see it (the
+        kernel's class flags: only read when a phase uses them, :meth:`_person_flags`)."""
+        flags = self._person_flags(obstacles)
+        return bool(flags.size and flags[m] > 0.0)
 
     def _iso_radius(self, person: bool, distance: float, normal: np.ndarray, velocity: np.ndarray,
                     J0p: np.ndarray) -> float:

@@ -417,7 +417,13 @@ class PriorityLaw(Law):
 def hold_distance(speed: float, r_min: float, v_inf: float, v_sup: float) -> float:
     """The distance the smooth law keeps from an obstacle moving at ``speed`` [m/s], in [m]: 0 at or
     below v_inf, r_min at or above v_sup, linear between — the ramp of Fig. 4a applied to the margin
-    ("fixed obstacles allow smaller safety regions", as the paper argues for r)."""
+    ("fixed obstacles allow smaller safety regions", as the paper argues for r).
+
+    A person's limb (kind ``human:*``) is no fixed obstacle however slowly it moves: its pairs are held
+    at r_min whatever its speed (the controller sets ``Contact.hold``; the compiled step the same from
+    the obstacles' classes). With the ramp, a hand creeping in below v_inf was let onto the capsule
+    and met the arm: 6 of the 7 contacts of `safe+ssm` in mode I throws at <= 0.5 m/s aimed beyond the
+    shoulder (campaign seeds 0:330) came at 0.02-0.10 m/s."""
     if speed <= v_inf:
         return 0.0
     if speed >= v_sup:
