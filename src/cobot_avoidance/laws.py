@@ -28,7 +28,8 @@ and [m/s].
   in issue 10's approach study mode III then met 4 spheres in 200 throws, with W_o = 0.01 one, the
   one all modes meet, docs/parameters.md). Each pair's row is one-sided, a velocity damper: P_r's normal speed
   must be at least b_k = (the obstacle's approach speed) − k_e (d_k − d_hold) (:func:`row_target`), so
-  the link keeps its distance (d_hold grows with the obstacle's speed, like r in Fig. 4a) without being
+  the link keeps its distance (d_hold grows with the obstacle's speed, like r in Fig. 4a; a person's limb,
+  kind ``human:*``, is held at r_min at any speed, :func:`hold_distance`) without being
   pushed away when it need not be: a pose near a still obstacle can be held or reached, and an
   obstacle that stops leaves the arm at rest. A pair enters with a_v = 0 at the border of its region,
   so its row fades in; near r_min (a_v → 1) it outweighs the task W : 1. Far from every obstacle the
