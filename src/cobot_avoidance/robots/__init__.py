@@ -22,6 +22,14 @@ read through :mod:`importlib.resources` so that it works from a wheel or a zip. 
     ``{ name, from, to, joint }``: a link segment between two points, carried by joint ``joint``
     (1..n, Pinocchio's index; 0 is the fixed base). Both ends must be rigid in that joint's frame;
     :class:`~cobot_avoidance.robot.Robot` checks it.
+``self_capsules`` (optional)
+    Self-only capsule pairs the self clearance watches besides its segment pairs (``Params.self_clearance``,
+    :mod:`cobot_avoidance.environment`): ``{ distal, distal_along, distal_radius, proximal, proximal_along,
+    proximal_radius, hold }``. Each capsule lies on a segment's line: ``distal_along = [s0, s1]`` are its
+    core's ends at s0 and s1 [m] from the segment's ``from`` point towards its ``to`` point (either may lie
+    beyond the segment), with its own radius [m], fitted to the collision meshes of the parts it stands for
+    (it is seen by the robot's own links only, never by obstacles); ``hold`` [m] is the gap the damper keeps
+    between the two. The distal segment must be carried by a joint at least two after the proximal one's.
 
 A URDF given without a spec gets :func:`generic_spec`: one point per joint origin, a segment
 between consecutive ones and one to the end-effector frame.
@@ -39,9 +47,10 @@ from ..errors import InputError, kind_of
 
 #: Keys of a spec file, of a point and of a segment.
 SPEC_KEYS = ("name", "source", "urdf", "ee_frame", "q0", "lock", "points", "segments", "qdd_max", "qddd_max",
-             "limits_source")
+             "limits_source", "self_capsules")
 POINT_KEYS = ("name", "frame", "offset")
 SEGMENT_KEYS = ("name", "from", "to", "joint")
+SELF_CAPSULE_KEYS = ("distal", "distal_along", "distal_radius", "proximal", "proximal_along", "proximal_radius", "hold")
 
 
 @dataclass(frozen=True)
@@ -64,6 +73,21 @@ class SegmentSpec:
 
 
 @dataclass(frozen=True)
+class SelfCapsuleSpec:
+    """A self-only capsule pair (module docstring, ``self_capsules``): on the line of segment ``distal``
+    from ``distal_along[0]`` to ``distal_along[1]`` [m] past its proximal point, radius ``distal_radius``
+    [m]; the same for ``proximal``; the damper keeps ``hold`` [m] between them."""
+
+    distal: str
+    distal_along: tuple[float, float]
+    distal_radius: float
+    proximal: str
+    proximal_along: tuple[float, float]
+    proximal_radius: float
+    hold: float
+
+
+@dataclass(frozen=True)
 class RobotSpec:
     """What a robot is made of, as read from a spec file (or generated for a bare URDF).
 
@@ -81,6 +105,7 @@ class RobotSpec:
         qdd_max: Per-joint acceleration limits, in [rad/s²], or ``None`` (not known).
         qddd_max: Per-joint jerk limits, in [rad/s³], or ``None``.
         limits_source: Where those limits come from.
+        self_capsules: Self-only capsule pairs (:class:`SelfCapsuleSpec`), ``()`` for none.
     """
 
     name: str
@@ -96,6 +121,7 @@ class RobotSpec:
     qdd_max: tuple[float, ...] | None = None
     qddd_max: tuple[float, ...] | None = None
     limits_source: str = ""
+    self_capsules: tuple[SelfCapsuleSpec, ...] = ()
 
     def urdf_path(self) -> Path:
         """The URDF file on disk."""
@@ -224,8 +250,37 @@ def spec_from_dict(data: dict, label: str, base_dir: Path | None = None) -> Robo
     limits_source = data.get("limits_source", "")
     if not isinstance(limits_source, str):
         raise _fail(label, "limits_source", f"must be a string, got {kind_of(limits_source)}", "one line of provenance")
+    capsules = _self_capsules(data, [s.name for s in segments], label)
     return RobotSpec(name, urdf, ee_frame, tuple(points), tuple(segments), q0, tuple(lock), source, base_dir,
-                     False, limits.get("qdd_max"), limits.get("qddd_max"), limits_source)
+                     False, limits.get("qdd_max"), limits.get("qddd_max"), limits_source, capsules)
+
+
+def _self_capsules(data: dict, segment_names: list[str], label: str) -> tuple[SelfCapsuleSpec, ...]:
+    """The spec's ``self_capsules`` tables, checked (names, ranges in [m], radii > 0, hold >= 0)."""
+    raw = data.get("self_capsules", [])
+    if not isinstance(raw, list) or not all(isinstance(t, dict) for t in raw):
+        raise _fail(label, "self_capsules", f"must be an array of tables, got {kind_of(raw)}", "see docs/robots.md")
+    out = []
+    for i, t in enumerate(raw):
+        where = f"self_capsules[{i}]."
+        _unknown_keys(t, SELF_CAPSULE_KEYS, label, where)
+        ends = {}
+        for side in ("distal", "proximal"):
+            seg = _string(t, side, label, where)
+            if seg not in segment_names:
+                raise _fail(label, where + side, f"names no segment ({seg!r})", "one of: " + ", ".join(segment_names))
+            along = _floats(t.get(f"{side}_along"), 2, label, f"{where}{side}_along", "m")
+            if not along[0] < along[1]:
+                raise _fail(label, f"{where}{side}_along", f"must rise, got {list(along)}", "[s0, s1] with s0 < s1, in m")
+            radius = t.get(f"{side}_radius")
+            if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not radius > 0.0:
+                raise _fail(label, f"{where}{side}_radius", f"must be a number > 0, got {radius!r}", "a radius in m")
+            ends[side] = (seg, along, float(radius))
+        hold = t.get("hold")
+        if isinstance(hold, bool) or not isinstance(hold, (int, float)) or not hold >= 0.0:
+            raise _fail(label, where + "hold", f"must be a number >= 0, got {hold!r}", "a gap in m")
+        out.append(SelfCapsuleSpec(*ends["distal"], *ends["proximal"], float(hold)))
+    return tuple(out)
 
 
 def _tables(data: dict, key: str, label: str) -> list[dict]:
