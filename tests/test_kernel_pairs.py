@@ -120,7 +120,7 @@ def test_the_kernel_lists_the_reference_candidates(name, r_sup):
     ctrl = Controller(robot, Params.preset("safe", r_sup=r_sup), "I", backend="kernel")
     rng = np.random.default_rng(int(r_sup * 100) + len(name))
     lo, hi = np.maximum(robot.lower_limit, -np.pi), np.minimum(robot.upper_limit, np.pi)
-    at_risk = just_skipped = 0
+    at_risk = just_skipped = capsules = 0
     for k in range(300):
         # random, or nearly straight (every joint near 0 or pi: segments close to collinear)
         q = rng.uniform(lo, hi) if k % 2 else np.clip(rng.choice([0.0, np.pi], robot.nv)
@@ -133,7 +133,11 @@ def test_the_kernel_lists_the_reference_candidates(name, r_sup):
         np.testing.assert_allclose([d for _, _, d, _ in got], [c.distance for c in ref], rtol=0, atol=1e-12)
         np.testing.assert_allclose([x for _, _, _, x in got], [c.x for c in ref], rtol=0, atol=1e-9)
         slack = _bound_slack(ctrl, q)
-        listed = {(s, environment.SELF - code) for s, code, _, _ in got if code <= environment.SELF}
+        # the segment pairs' (the robot's self-only capsule pairs, which follow them, have no such bound)
+        listed = {(c.segment, environment.SELF - c.code) for c in ref if c.code <= environment.SELF and c.recover}
+        capsules += sum(not c.recover for c in ref)
         at_risk += sum(-0.01 < slack[p] < 0.0 for p in listed)
         just_skipped += sum(0.0 <= v < 0.01 for v in slack.values())
     assert (at_risk >= 5 or name != "panda") and just_skipped >= 5, (at_risk, just_skipped)
+    # the UR5's self-only capsule pair (robots/ur5.toml) is among the compared candidates; no other arm has one
+    assert (capsules >= 100) if name == "ur5" else capsules == 0, capsules

@@ -371,6 +371,8 @@ typedef struct {
     const double *env;      /* ns x 2: reaches the floor, fitted radius */
     int npairs;
     const double *pairs;    /* npairs x 2: (distal, proximal) segments */
+    int ncaps;              /* self-only capsule pairs (environment.CapsulePair) */
+    const double *caps;     /* ncaps x 9: s, t0, t1, r_s, o, t0, t1, r_o, hold [m] (controller._environment_array) */
 } Chain;
 
 typedef struct {
@@ -411,8 +413,18 @@ static int parse_chain(const double *c, Py_ssize_t len, Chain *ch)
     if (len < base + 1)
         return -1;
     ch->npairs = (int)c[base];
-    if (ch->npairs < 0 || ch->npairs > SELF_PAIRS_MAX || len != base + 1 + 2 * ch->npairs)
+    if (ch->npairs < 0 || ch->npairs > SELF_PAIRS_MAX || len < base + 2 + 2 * ch->npairs)
         return -1;
+    const Py_ssize_t cbase = base + 2 + 2 * ch->npairs;
+    ch->ncaps = (int)c[cbase - 1];
+    if (ch->ncaps < 0 || ch->ncaps > SELF_CAPSULES_MAX || len != cbase + 9 * ch->ncaps)
+        return -1;
+    ch->caps = c + cbase;
+    for (int k = 0; k < ch->ncaps; k++) {
+        const double *cp = ch->caps + 9 * k;
+        if ((int)cp[0] < 0 || (int)cp[0] >= ch->ns || (int)cp[4] < 0 || (int)cp[4] >= ch->ns || !(cp[8] >= 0.0))
+            return -1;
+    }
     ch->joints = c + 3;
     ch->ee = ch->joints + 15 * ch->nj;
     ch->points = ch->ee + 12;
@@ -1233,6 +1245,7 @@ typedef struct {
     double distance, x, point[3], witness[3], normal[3], velocity[3], J0p[3 * NJ_MAX];
     double radius, activation, direction[3], escape[3], escape_weight;
     double hold;     /* the distance the smooth law's damper keeps, in [m]; < 0: from P_o's speed (hold_distance) */
+    int recover;     /* the damper pushes back out to the hold (laws.Contact.recover); 0: only stops the closing */
     long long order; /* position in controller._pairs' list: segment-major obstacle pairs, then the extra ones */
     int jacobian;    /* J0p computed */
     int directed;    /* direction, escape and escape_weight computed (contact_direction) */
@@ -1524,6 +1537,7 @@ static void contact(const Step *st, int s, Py_ssize_t m, double distance, double
     c->distance = distance;
     c->x = x;
     c->hold = -1.0;
+    c->recover = 1;
     c->order = pair_order(st, s, m);
     for (int i = 0; i < 3; i++)
         c->point[i] = st->sg.a[s][i] + x * st->sg.dl[s][i];
@@ -1561,7 +1575,7 @@ static void contact_direction(const Step *st, Contact *c)
  * The environment's pair sources (environment.Floor, environment.SelfPairs, controller._extra_contacts)
  * -------------------------------------------------------------------------------------------- */
 
-#define EXTRA_MAX (NS_MAX + SELF_PAIRS_MAX)
+#define EXTRA_MAX (NS_MAX + SELF_PAIRS_MAX + SELF_CAPSULES_MAX)
 /* How much further than the region a self pair's lower bounds must put its axes for it to be skipped
  * unmeasured, in [m] (self_candidates): the bounds are exact, the slack only covers their rounding. */
 #define SELF_CULL_SLACK 1e-9
@@ -1571,6 +1585,8 @@ typedef struct {
     int segment, carrier;           /* the segment pushed; the joint carrying P_o (0: the world) */
     Py_ssize_t code;                /* Contact.obstacle: FLOOR_CODE or SELF_CODE - k */
     double distance, x, point[3], witness[3], normal[3];
+    double hold;                    /* the damper's hold distance [m]; < 0: r_min */
+    int recover;                    /* the damper pushes back out to the hold (0: only stops the closing) */
 } Candidate;
 
 /* environment.Floor.candidates: for every segment the floor can approach, its lower end's distance
@@ -1604,6 +1620,8 @@ static int floor_candidates(const Step *st, double below, Candidate *out)
         c->witness[2] = h;
         c->normal[0] = c->normal[1] = 0.0;
         c->normal[2] = 1.0;
+        c->hold = -1.0;
+        c->recover = 1;
         n++;
     }
     return n;
@@ -1621,13 +1639,59 @@ SCAN_INLINE int far_from_middle(const Segments *sg, int s, int o, double L)
     return f0 * f0 + f1 * f1 + f2 * f2 >= R * R;
 }
 
+/* environment.SelfPairs._capsule_candidates: the self-only capsule pairs nearer than `below`: capsule k on
+ * segment seg's line, a + t (b - a) for t in [t0, t1], with its own radius; P_r on the distal core, P_o on the
+ * proximal capsule's surface, x = P_r's place on the distal segment's line; held at the pair's hold, never
+ * pushed apart (recover 0). Returns their number. */
+static int capsule_candidates(const Step *st, double below, Candidate *out)
+{
+    const Segments *sg = &st->sg;
+    int n = 0;
+    for (int k = 0; k < st->ch->ncaps; k++) {
+        const double *cp = st->ch->caps + 9 * k;
+        const int s = (int)cp[0], o = (int)cp[4];
+        double p0[3], d0[3], p1[3], q1[3], x, y, po[3], g[3];
+        Candidate *c = out + n;
+        for (int i = 0; i < 3; i++) {
+            p0[i] = sg->a[s][i] + cp[1] * sg->dl[s][i];
+            d0[i] = (cp[2] - cp[1]) * sg->dl[s][i];
+            p1[i] = sg->a[o][i] + cp[5] * sg->dl[o][i];
+            q1[i] = sg->a[o][i] + cp[6] * sg->dl[o][i];
+        }
+        segment_segment(p0, d0, dot3(d0, d0), p1, q1, &x, &y);
+        for (int i = 0; i < 3; i++) {
+            c->point[i] = p0[i] + x * d0[i];
+            po[i] = p1[i] + y * (q1[i] - p1[i]);
+            g[i] = c->point[i] - po[i];
+        }
+        const double gap_ = sqrt(dot3(g, g));
+        const double d = gap_ - cp[3] - cp[7];
+        if (!(d < below))
+            continue;
+        for (int i = 0; i < 3; i++) {
+            c->normal[i] = gap_ > SELF_GAP_EPS ? g[i] / gap_ : 0.0;
+            c->witness[i] = po[i] + c->normal[i] * cp[7];
+        }
+        c->segment = s;
+        c->carrier = (int)st->ch->segments[3 * o + 2];
+        c->code = SELF_CODE - o;
+        c->distance = d;
+        c->x = cp[1] + x * (cp[2] - cp[1]);
+        c->hold = cp[8];
+        c->recover = 0;
+        n++;
+    }
+    return n;
+}
+
 /* environment.SelfPairs.candidates: for every listed (distal s, proximal o) pair, the segments' closest
  * points (segment_segment), d_o = |P_r - P| - r_fitted(o) - r_link(s), the normal from P towards P_r
  * (zero when they meet), P_o on o's fitted capsule; those with d_o < below. Returns their number.
  * A pair is skipped unmeasured when a bound shows its axes at least L = below + r_fitted(o) + r_link(s) +
  * SELF_CULL_SLACK apart: the segments' bounding spheres (far_apart), or segment s's distance from o's middle
  * less o's half length (far_from_middle). Its d_o is then at least below + SELF_CULL_SLACK, and the exact test
- * (d_o < below) would leave it out too (the slack is far above the rounding of d_o, ~1e-16 m). */
+ * (d_o < below) would leave it out too (the slack is far above the rounding of d_o, ~1e-16 m). The robot's
+ * self-only capsule pairs follow (capsule_candidates), as in environment.SelfPairs.candidates. */
 static int self_candidates(const Step *st, double below, Candidate *out)
 {
     const Segments *sg = &st->sg;
@@ -1659,9 +1723,11 @@ static int self_candidates(const Step *st, double below, Candidate *out)
         c->code = SELF_CODE - o;
         c->distance = d;
         c->x = x;
+        c->hold = -1.0;
+        c->recover = 1;
         n++;
     }
-    return n;
+    return n + capsule_candidates(st, below, out + n);
 }
 
 /* J_r(P_r) - J_o(P_o) in Jrel and J_o(P_o) in Jo (3 x nj each): point_jacobian of P_r carried by joint jr and of
@@ -1729,7 +1795,8 @@ static int extra_contacts(const Step *st, Contact *out)
             v[i] = st->relative ? -dot_n(c->J0p + i * nj, st->last_qd, nj) : dot_n(Jo + i * nj, st->last_qd, nj);
         c->radius = safety_radius(sqrt(dot3(v, v)), st->prm);
         c->activation = st->avoidance ? activation(c->distance, c->radius, st->prm->r_min) : 0.0;
-        c->hold = st->prm->r_min;
+        c->hold = cd->hold >= 0.0 ? cd->hold : st->prm->r_min;
+        c->recover = cd->recover;
         c->order = first + n;
         c->environment = 1; /* d-hat_o from v, no escape row: contact_direction, when a law reads it */
         c->directed = 0;
@@ -2042,11 +2109,12 @@ static double hold_distance(double speed, const Prm *p)
 
 /* laws._gap: the approach speed of the obstacle's closest point towards P_r [m/s], and d - d_hold [m]
  * (d_hold: Contact.hold where given, r_min for the floor and self pairs, times `yield` for those: 1 for
- * the floor's, laws.yielded). */
+ * the floor's, laws.yielded); never below 0 for a contact that does not recover (Contact.recover 0). */
 static double gap(const Contact *c, const Prm *p, double yield, double *approach)
 {
     *approach = dot3(c->direction, c->velocity);
-    return c->distance - (c->hold >= 0.0 ? yield * c->hold : hold_distance(sqrt(dot3(c->velocity, c->velocity)), p));
+    const double g = c->distance - (c->hold >= 0.0 ? yield * c->hold : hold_distance(sqrt(dot3(c->velocity, c->velocity)), p));
+    return c->recover || g > 0.0 ? g : 0.0;
 }
 
 /* laws._braking: the acceleration the joints can plan to brake with along `row` (inf without limits). */

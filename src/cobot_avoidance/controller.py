@@ -940,7 +940,7 @@ class Controller:
                 axis = kin.points[self._seg_b[s]] - kin.points[self._seg_a[s]]
                 direction = repulsion_direction(c.normal, axis, J_rel, speed_vec)[0]  # no escape (docstring)
                 out.append(laws.Contact(s, c.code, c.distance, c.point, c.witness, J_rel, direction, _ZERO3, 0.0, r,
-                                        a_v, _ZERO3, hold=p.r_min))
+                                        a_v, _ZERO3, hold=p.r_min if c.hold is None else c.hold, recover=c.recover))
         return out
 
     def _pack(self, out, kin, task, pair, closest, a_v, qd_raw, qd, saturated, flags) -> None:
@@ -1038,20 +1038,28 @@ def _kernel_for(robot: Robot, params: Params):
 
 def _environment_array(robot: Robot, sources: tuple) -> np.ndarray:
     """The chain's environment tail (layout in _kernel.c): per segment (the floor can approach it, fitted
-    capsule radius [m]), then the number of self pairs and the (distal, proximal) pairs, from the
-    controller's pair sources (:func:`environment.sources`); zeros for a source that is off."""
+    capsule radius [m]), then the number of self pairs and the (distal, proximal) pairs, then the number
+    of self-only capsule pairs and, per pair, its 9 numbers (distal segment, t0, t1, radius [m], proximal
+    segment, t0, t1, radius [m], hold [m]; :class:`environment.CapsulePair`), from the controller's pair
+    sources (:func:`environment.sources`); zeros for a source that is off."""
     n_seg = len(robot.segments)
     per_segment = np.zeros((n_seg, 2))
     pairs: tuple = ()
+    caps: list[list[float]] = []
     for src in sources:
         if isinstance(src, environment.Floor):
             per_segment[src.segments, 0] = 1.0
         elif isinstance(src, environment.SelfPairs):
             per_segment[:, 1] = src.fitted
             pairs = src.pairs
+            caps = [[c.segment[0], c.t0[0], c.t1[0], c.radius[0], c.segment[1], c.t0[1], c.t1[1], c.radius[1], c.hold]
+                    for c in src.capsules]
     if len(pairs) > layout.SELF_PAIRS_MAX:
         raise ValueError(f"the kernel handles at most {layout.SELF_PAIRS_MAX} self pairs")
-    return np.concatenate([per_segment.ravel(), [float(len(pairs))], np.asarray(pairs, dtype=float).reshape(-1)])
+    if len(caps) > layout.SELF_CAPSULES_MAX:
+        raise ValueError(f"the kernel handles at most {layout.SELF_CAPSULES_MAX} self-only capsule pairs")
+    return np.concatenate([per_segment.ravel(), [float(len(pairs))], np.asarray(pairs, dtype=float).reshape(-1),
+                           [float(len(caps))], np.asarray(caps, dtype=float).reshape(-1)])
 
 
 def _chain_array(robot: Robot) -> np.ndarray:

@@ -30,6 +30,15 @@ with a ``candidates`` method, listed by :func:`sources`; neither the controller 
   repulsion row is the relative normal velocity of the two closest points, n̂ᵀ(J_r(P_r) − J_o(P_o)) q̇
   (P_r on the segment further along the chain, P_o on the other one's capsule surface; the normal
   component of P_o's velocity is the same as its axis point's, the link being rigid).
+* The robot's self-only capsule pairs (:class:`CapsulePair`, from its spec's ``self_capsules``, listed by
+  :class:`SelfPairs` after the segment pairs): where a robot's segment capsules are too coarse to see two
+  of its links meet (the UR5's wrist folding into its forearm), a pair of capsules fitted to the
+  collision meshes of those parts, each on the line of one of the robot's segments, seen by the self
+  clearance only (obstacles keep measuring the segment capsules). Same d_o, normal and witness as a
+  segment pair, with the pair's own radii; the damper keeps the pair's ``hold`` but never pushes it apart
+  (``Contact.recover`` false): the capsules bound the meshes from outside, so a configuration inside
+  the hold, or with the capsules overlapping, is not a collision, and an arm started there must not move
+  by itself with nothing near. Inside the hold the row only forbids closing further (ḋ_o ≥ 0).
 
 Distances in [m]; the ``code`` of a candidate becomes ``Contact.obstacle``: :data:`FLOOR` for the
 floor, ``SELF - k`` for segment k of the robot itself (always negative: never an obstacle index).
@@ -67,6 +76,9 @@ class Candidate:
         witness: P_o, in [m].
         normal: Unit normal from P_o towards P_r.
         carrier: Joint carrying P_o (its velocity is that joint's point velocity); 0, the world, for a still P_o.
+        hold: The gap the smooth law's damper keeps, in [m]; ``None``: r_min (the controller's).
+        recover: Whether the damper pushes the pair back out to ``hold`` from inside it (False: it only
+            keeps the gap from closing further, :class:`CapsulePair`).
     """
 
     segment: int
@@ -77,6 +89,72 @@ class Candidate:
     witness: np.ndarray
     normal: np.ndarray
     carrier: int = 0
+    hold: float | None = None
+    recover: bool = True
+
+
+@dataclass(frozen=True)
+class CapsulePair:
+    """A self-only capsule pair of the robot (module docstring; spec ``self_capsules``), resolved.
+
+    Capsule k lies on the line of segment ``segment[k]``, a + t (b − a) for t in [``t0[k]``, ``t1[k]``]
+    (fractions of the segment's length, either may lie outside [0, 1]), with radius ``radius[k]`` [m];
+    index 0 is the distal capsule (P_r on it is pushed), 1 the proximal one. ``hold``: the gap the damper
+    keeps, in [m], without ever pushing the two apart.
+    """
+
+    segment: tuple[int, int]
+    t0: tuple[float, float]
+    t1: tuple[float, float]
+    radius: tuple[float, float]
+    hold: float
+
+    def cores(self, points: np.ndarray, seg_a: np.ndarray, seg_b: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The two capsules' core ends (p0, q0, p1, q1), in [m], at the control points ``points``."""
+        out = []
+        for k in range(2):
+            a, b = points[seg_a[self.segment[k]]], points[seg_b[self.segment[k]]]
+            out += [a + self.t0[k] * (b - a), a + self.t1[k] * (b - a)]
+        return tuple(out)
+
+    def distance(self, points: np.ndarray, seg_a: np.ndarray, seg_b: np.ndarray) -> float:
+        """The capsules' surface distance, in [m] (negative: they overlap)."""
+        p0, q0, p1, q1 = self.cores(points, seg_a, seg_b)
+        g, _, _ = segment_segment_distances(p0[None], q0[None], p1[None], q1[None])
+        return float(g[0, 0]) - self.radius[0] - self.radius[1]
+
+
+def capsule_pairs(robot) -> tuple[CapsulePair, ...]:
+    """The robot's self-only capsule pairs (its spec's ``self_capsules``), with segment indices and the
+    ranges as fractions of each segment's length (a segment is rigid: its length is read at q₀).
+
+    Raises:
+        InputError: a pair's distal segment is not carried by a joint at least two after the proximal one's.
+    """
+    spec = getattr(robot, "spec", None)
+    if spec is None or not spec.self_capsules:
+        return ()
+    from .errors import InputError
+
+    names = [s.name for s in robot.segments]
+    joints = robot.segment_joints
+    seg_a, seg_b = robot.segment_endpoints
+    pts = robot.kinematics(np.asarray(robot.q0 if robot.q0 is not None else np.zeros(robot.nv), dtype=float)).points
+    out = []
+    for i, c in enumerate(spec.self_capsules):
+        s, o = names.index(c.distal), names.index(c.proximal)
+        if joints[s] - joints[o] < 2:
+            raise InputError("robot", f"{robot.name}: self_capsules[{i}]: segment {c.distal!r} (joint {joints[s]}) is "
+                             f"not two joints past {c.proximal!r} (joint {joints[o]})",
+                             "a distal segment carried by a joint at least two after the proximal one's")
+        length = [float(np.linalg.norm(pts[seg_b[k]] - pts[seg_a[k]])) for k in (s, o)]
+        if min(length) <= 0.0:
+            raise InputError("robot", f"{robot.name}: self_capsules[{i}]: a segment has no length",
+                             "segments of non-zero length")
+        out.append(CapsulePair((s, o), (c.distal_along[0] / length[0], c.proximal_along[0] / length[1]),
+                               (c.distal_along[1] / length[0], c.proximal_along[1] / length[1]),
+                               (c.distal_radius, c.proximal_radius), c.hold))
+    return tuple(out)
 
 
 def describe(code: int, segment_names: tuple[str, ...]) -> str:
@@ -120,10 +198,13 @@ class SelfPairs:
         pairs: (distal segment, proximal segment) index pairs.
         fitted: (S,) the fitted capsule radii, in [m] (the other link's size).
         joints: (S,) the joint carrying each segment.
+        capsules: The robot's self-only capsule pairs (:func:`capsule_pairs`), listed after the segment pairs.
     """
 
-    def __init__(self, pairs: list[tuple[int, int]], fitted: np.ndarray, joints: np.ndarray):
+    def __init__(self, pairs: list[tuple[int, int]], fitted: np.ndarray, joints: np.ndarray,
+                 capsules: tuple[CapsulePair, ...] = ()):
         self.pairs = tuple(pairs)
+        self.capsules = tuple(capsules)
         self._near = np.array([p[0] for p in pairs], dtype=int)
         self._far = np.array([p[1] for p in pairs], dtype=int)
         self._fitted = np.asarray(fitted, dtype=float)
@@ -136,6 +217,10 @@ class SelfPairs:
 
     def candidates(self, points: np.ndarray, seg_a: np.ndarray, seg_b: np.ndarray, link_r: np.ndarray,
                    below: float) -> list[Candidate]:
+        return self._pair_candidates(points, seg_a, seg_b, link_r, below) + self._capsule_candidates(
+            points, seg_a, seg_b, below)
+
+    def _pair_candidates(self, points, seg_a, seg_b, link_r, below) -> list[Candidate]:
         if not self.pairs:
             return []
         a, b = points[seg_a], points[seg_b]
@@ -152,6 +237,25 @@ class SelfPairs:
             n = (p1[k] - p2[k]) / gap[k] if gap[k] > SELF_GAP_EPS else np.zeros(3)
             w = p2[k] + n * self._fitted[o]  # the other capsule's surface point nearest P_r
             out.append(Candidate(s, SELF - o, float(d[k]), float(x[k]), p1[k], w, n, int(self._joints[o])))
+        return out
+
+    def _capsule_candidates(self, points, seg_a, seg_b, below) -> list[Candidate]:
+        """The self-only capsule pairs nearer than ``below`` [m]: P_r on the distal core, P_o on the
+        proximal capsule's surface, x = P_r's place on the distal segment's line (module docstring)."""
+        out = []
+        for c in self.capsules:
+            p0, q0, p1, q1 = c.cores(points, seg_a, seg_b)
+            g, xs, ys = segment_segment_distances(p0[None], q0[None], p1[None], q1[None])
+            d = float(g[0, 0]) - c.radius[0] - c.radius[1]
+            if not d < below:
+                continue
+            x, y = float(xs[0, 0]), float(ys[0, 0])
+            pr, po = p0 + x * (q0 - p0), p1 + y * (q1 - p1)
+            gap = float(np.linalg.norm(pr - po))
+            n = (pr - po) / gap if gap > SELF_GAP_EPS else np.zeros(3)
+            s, o = c.segment
+            out.append(Candidate(s, SELF - o, d, c.t0[0] + x * (c.t1[0] - c.t0[0]), pr, po + n * c.radius[1], n,
+                                 int(self._joints[o]), c.hold, False))
         return out
 
 
@@ -202,5 +306,6 @@ def sources(robot, params, fitted: np.ndarray) -> tuple:
     if params.floor_height is not None:
         out.append(Floor(params.floor_height, floor_reaching(robot)))
     if params.self_clearance:
-        out.append(SelfPairs(self_pairs(robot, fitted, params.r_min), fitted, robot.segment_joints))
+        out.append(SelfPairs(self_pairs(robot, fitted, params.r_min), fitted, robot.segment_joints,
+                             capsule_pairs(robot)))
     return tuple(out)

@@ -122,7 +122,11 @@ class Contact:
             ``radius_speed = "relative"``).
         hold: The distance the smooth law's damper keeps from it, in [m]; ``None``: from P_o's speed
             (:func:`hold_distance`). The floor and the robot's own links are held at r_min
-            (:mod:`cobot_avoidance.environment`).
+            (:mod:`cobot_avoidance.environment`; a self-only capsule pair at its own hold).
+        recover: Whether the damper pushes P_r back out to the hold distance from inside it (the default);
+            False: inside it the row only keeps d_o from closing (:func:`row_target` asks ḋ_o ≥ 0), so the
+            pair never moves an arm at rest (a robot's self-only capsule pairs, which bound its meshes from
+            outside: :class:`~cobot_avoidance.environment.CapsulePair`).
     """
 
     segment: int
@@ -138,6 +142,7 @@ class Contact:
     activation: float
     witness_velocity: np.ndarray | None = None
     hold: float | None = None
+    recover: bool = True
 
 
 @dataclass(frozen=True)
@@ -426,10 +431,13 @@ def hold_distance(speed: float, r_min: float, v_inf: float, v_sup: float) -> flo
 
 
 def _gap(c: Contact, inp: "LawInput") -> tuple[float, float]:
-    """(approach speed of the obstacle's closest point towards P_r [m/s], gap d − d_hold [m])."""
+    """(approach speed of the obstacle's closest point towards P_r [m/s], gap d − d_hold [m]; for a contact
+    that does not recover (``Contact.recover`` false) the gap is never below 0: inside the hold the damper
+    only stops the closing)."""
     v = c.witness_velocity if c.witness_velocity is not None else np.zeros(3)
     hold = c.hold if c.hold is not None else hold_distance(float(np.linalg.norm(v)), inp.r_min, inp.v_inf, inp.v_sup)
-    return float(c.direction @ v), c.distance - hold
+    gap = c.distance - hold
+    return float(c.direction @ v), gap if c.recover else max(gap, 0.0)
 
 
 def _braking(row: np.ndarray, inp: "LawInput") -> float:

@@ -162,6 +162,8 @@ IMMOBILE_ROW = 1e-9
 SELF_GAP_EPS = 1e-12
 #: Most self pairs the compiled step's chain may list (every pair of 20 segments, robot.MAX_SEGMENTS).
 SELF_PAIRS_MAX = 190
+#: Most self-only capsule pairs (a robot spec's ``self_capsules``) the compiled step's chain may list.
+SELF_CAPSULES_MAX = 8
 #: The acceleration/jerk limits "changed the command" when they moved a joint by more than this, in [rad/s].
 LIMITED_TOL = 1e-12
 
@@ -188,7 +190,7 @@ KERNEL_CONSTANTS: tuple[str, ...] = ("DIRECTION_EPS", "DROP_RCOND", "RHO_BLOCKED
                                      "REDUNDANT_DAMPING", "TASK_YIELD_GAIN", "BRAKING_SHARE", "LIMITED_TOL",
                                      "FLOOR_CODE", "SELF_CODE",
                                      "IMMOBILE_ROW",
-                                     "SELF_GAP_EPS", "SELF_PAIRS_MAX", "SSM_RANGE", "STILL_SPEED", "ISO_RADIUS_MAX",
+                                     "SELF_GAP_EPS", "SELF_PAIRS_MAX", "SELF_CAPSULES_MAX", "SSM_RANGE", "STILL_SPEED", "ISO_RADIUS_MAX",
                                      "WALKING_SPEED_M_S", "REACHING_SPEED_M_S", "REACH_DISTANCE_M")
 
 
