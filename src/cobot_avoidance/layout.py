@@ -190,7 +190,8 @@ KERNEL_CONSTANTS: tuple[str, ...] = ("DIRECTION_EPS", "DROP_RCOND", "RHO_BLOCKED
                                      "REDUNDANT_DAMPING", "TASK_YIELD_GAIN", "BRAKING_SHARE", "LIMITED_TOL",
                                      "FLOOR_CODE", "SELF_CODE",
                                      "IMMOBILE_ROW",
-                                     "SELF_GAP_EPS", "SELF_PAIRS_MAX", "SELF_CAPSULES_MAX", "SSM_RANGE", "STILL_SPEED", "ISO_RADIUS_MAX",
+                                     "SELF_GAP_EPS", "SELF_PAIRS_MAX", "SELF_CAPSULES_MAX", "SSM_RANGE", "STILL_SPEED",
+                                     "ISO_RADIUS_MAX",
                                      "WALKING_SPEED_M_S", "REACHING_SPEED_M_S", "REACH_DISTANCE_M")
 
 

@@ -271,7 +271,8 @@ def _self_capsules(data: dict, segment_names: list[str], label: str) -> tuple[Se
                 raise _fail(label, where + side, f"names no segment ({seg!r})", "one of: " + ", ".join(segment_names))
             along = _floats(t.get(f"{side}_along"), 2, label, f"{where}{side}_along", "m")
             if not along[0] < along[1]:
-                raise _fail(label, f"{where}{side}_along", f"must rise, got {list(along)}", "[s0, s1] with s0 < s1, in m")
+                raise _fail(label, f"{where}{side}_along", f"must rise, got {list(along)}",
+                            "[s0, s1] with s0 < s1, in m")
             radius = t.get(f"{side}_radius")
             if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not radius > 0.0:
                 raise _fail(label, f"{where}{side}_radius", f"must be a number > 0, got {radius!r}", "a radius in m")
