@@ -141,3 +141,47 @@ def test_the_kernel_lists_the_reference_candidates(name, r_sup):
     assert (at_risk >= 5 or name != "panda") and just_skipped >= 5, (at_risk, just_skipped)
     # the UR5's self-only capsule pair (robots/ur5.toml) is among the compared candidates; no other arm has one
     assert (capsules >= 100) if name == "ur5" else capsules == 0, capsules
+
+
+def _inside_the_capsule_hold(robot: Robot, pair: environment.CapsulePair, rng) -> np.ndarray:
+    """A random UR5 configuration whose self-only capsule pair is within 1 cm of contact either way (its
+    elbow-wrist joint q4 swept on a 0.5 deg grid for the first such value past a random one)."""
+    seg = robot.segment_endpoints
+    while True:
+        q = rng.uniform(-np.pi, np.pi, robot.nv)
+        start = rng.uniform(-np.pi, np.pi)
+        for q4 in start + np.deg2rad(np.arange(0.0, 360.0, 0.5)):
+            q[3] = q4
+            if abs(pair.distance(robot.kinematics(q).points, *seg)) < 0.01:
+                return q
+
+
+@pytest.mark.usefixtures("kernel_built")
+@pytest.mark.parametrize("variant", ["safe", "safe-relative"])
+def test_the_capsule_pair_within_its_hold_steps_the_same_on_both_backends(variant):
+    """Whole steps (every field to 1e-9) where the UR5's self-only capsule pair is inside its hold or its
+    capsules overlap: the damper's clipped gap (no recovery) is the same in both, and the law engages the
+    pair (self:C1-D: F-G|C1-D is no segment pair, so only the capsule pair gives it)."""
+    fast, plain = _pair("ur5", variant)
+    robot = fast.robot
+    (cap,) = environment.capsule_pairs(robot)
+    rng = np.random.default_rng(29)
+    seen = dict(inside=0, overlap=0, law_pair=0)
+    for _ in range(40):
+        q = _inside_the_capsule_hold(robot, cap, rng)
+        _, target, obstacles, last_qd = _state(robot, rng)
+        pose = robot.ee_pose(q)
+        target = Target(pose.translation + rng.normal(0.0, 0.05, 3), pose.rotation)
+        last = np.zeros_like(fast._last)
+        last[OUT_QD:OUT_QD + robot.nv] = last_qd
+        fast._last, plain._last = last.copy(), last.copy()
+        a = fast.step(q, target, obstacles).out.copy()
+        b = plain.step(q, target, obstacles).out.copy()
+        assert fast.last_engaged == plain.last_engaged
+        assert_same_step(a, b, fast.params.dt, False,
+                         functools.partial(reference_floor, plain, q, target, obstacles, last))
+        d = cap.distance(robot.kinematics(q).points, *robot.segment_endpoints)
+        seen["inside"] += 0.0 <= d < cap.hold
+        seen["overlap"] += d < 0.0
+        seen["law_pair"] += plain.last_engaged == "self:C1-D"
+    assert min(seen.values()) >= 5, seen
