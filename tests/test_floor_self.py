@@ -276,14 +276,19 @@ def _capsule_on(a: np.ndarray, b: np.ndarray, radius: float) -> tuple:
     return coal.Capsule(radius, float(np.linalg.norm(u))), coal.Transform3s(R, 0.5 * (a + b))  # (radius, length)
 
 
-def _axis_distance(robot: Robot, q: np.ndarray, s: int, o: int) -> float:
+def _axis_distance(robot: Robot, q: np.ndarray, s: int, o: int, capsule=None) -> float:
     """Distance between the axes of segments s and o at q, in [m], from Coal's capsule-capsule query (thin
-    capsules of 0.1 mm, their radii added back): a second method beside geometry.segment_segment_distances."""
+    capsules of 0.1 mm, their radii added back): a second method beside geometry.segment_segment_distances.
+    With ``capsule`` (an environment.CapsulePair), between the cores of its two capsules on those lines."""
     pts = robot.kinematics(q).points
     seg_a, seg_b = robot.segment_endpoints
+    ends = ((pts[seg_a[s]], pts[seg_b[s]]), (pts[seg_a[o]], pts[seg_b[o]]))
+    if capsule is not None:
+        p0, q0, p1, q1 = capsule.cores(pts, seg_a, seg_b)
+        ends = ((p0, q0), (p1, q1))
     thin = 1e-4
-    g1, t1 = _capsule_on(pts[seg_a[s]], pts[seg_b[s]], thin)
-    g2, t2 = _capsule_on(pts[seg_a[o]], pts[seg_b[o]], thin)
+    g1, t1 = _capsule_on(*ends[0], thin)
+    g2, t2 = _capsule_on(*ends[1], thin)
     return float(coal.distance(g1, t1, g2, t2, coal.DistanceRequest(), coal.DistanceResult())) + 2.0 * thin
 
 
@@ -299,11 +304,13 @@ def test_a_self_pair_row_is_the_rate_of_change_of_the_distance_between_the_two_l
     obstacle moving with the previous command): the row of a self pair must be n̂ᵀ(J_b − J_a) q̇, the
     rate at which the two links' axes approach under the same q̇. Oracle: central finite differences of
     Coal's distance between the two axes along q̇, at random configurations and velocities, with a
-    random previous command (which must not enter the row)."""
+    random previous command (which must not enter the row); for the robot's self-only capsule pair (the
+    UR5's, listed after the segment pairs), between its capsules' cores."""
     robot = Robot.load(name)
     ctrl = Controller(robot, Params.preset("safe"), backend="numpy")
+    capsules = environment.capsule_pairs(robot)
     rng = np.random.default_rng(5)
-    h, checked = 1e-6, 0
+    h, checked, on_capsules = 1e-6, 0, 0
     while checked < 60:
         q = _folded(robot, rng)
         qd = rng.normal(0.0, 1.0, robot.nv)
@@ -312,13 +319,16 @@ def test_a_self_pair_row_is_the_rate_of_change_of_the_distance_between_the_two_l
             if c.obstacle > environment.SELF:  # the floor
                 continue
             o = environment.SELF - c.obstacle
-            if _axis_distance(robot, q, c.segment, o) < 1e-3:  # the axes meet: no derivative
+            cap = None if c.recover else next(p for p in capsules if p.segment == (c.segment, o))
+            if _axis_distance(robot, q, c.segment, o, cap) < 1e-3:  # the axes meet: no derivative
                 continue
-            rate = (_axis_distance(robot, q + h * qd, c.segment, o) - _axis_distance(robot, q - h * qd, c.segment, o))
-            rate /= 2.0 * h
+            rate = (_axis_distance(robot, q + h * qd, c.segment, o, cap)
+                    - _axis_distance(robot, q - h * qd, c.segment, o, cap)) / (2.0 * h)
             assert float(c.direction @ c.J0p @ qd) == pytest.approx(rate, abs=1e-6 * max(1.0, abs(rate)))
             assert not np.any(c.witness_velocity)  # the approach is in the row, not in its target
             checked += 1
+            on_capsules += cap is not None
+    assert on_capsules >= 3 if capsules else on_capsules == 0, on_capsules
 
 
 def test_a_floor_row_is_the_rate_of_change_of_the_lowest_end_height():
