@@ -160,13 +160,14 @@ def _inside_the_capsule_hold(robot: Robot, pair: environment.CapsulePair, rng) -
 @pytest.mark.parametrize("variant", ["safe", "safe-relative"])
 def test_the_capsule_pair_within_its_hold_steps_the_same_on_both_backends(variant):
     """Whole steps (every field to 1e-9) where the UR5's self-only capsule pair is inside its hold or its
-    capsules overlap: the damper's clipped gap (no recovery) is the same in both, and the law engages the
+    capsules overlap: the damper's gap below the hold, not recovered with nothing near and recovered by the
+    share a_max while a sphere engages the arm (laws.yielded), is the same in both, and the law engages the
     pair (self:C1-D: F-G|C1-D is no segment pair, so only the capsule pair gives it)."""
     fast, plain = _pair("ur5", variant)
     robot = fast.robot
     (cap,) = environment.capsule_pairs(robot)
     rng = np.random.default_rng(29)
-    seen = dict(inside=0, overlap=0, law_pair=0)
+    seen = dict(inside=0, overlap=0, law_pair=0, pressed=0)
     for _ in range(40):
         q = _inside_the_capsule_hold(robot, cap, rng)
         _, target, obstacles, last_qd = _state(robot, rng)
@@ -184,4 +185,7 @@ def test_the_capsule_pair_within_its_hold_steps_the_same_on_both_backends(varian
         seen["inside"] += 0.0 <= d < cap.hold
         seen["overlap"] += d < 0.0
         seen["law_pair"] += plain.last_engaged == "self:C1-D"
+        plain._last = last.copy()
+        seen["pressed"] += d < cap.hold and any(
+            c.activation > 0.0 for c in plain._contacts(robot.kinematics(q), obstacles, plain._region, []))
     assert min(seen.values()) >= 5, seen

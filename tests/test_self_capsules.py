@@ -309,7 +309,7 @@ def test_a_task_folding_the_wrist_into_the_forearm_is_held_off_the_forearm_mesh(
     further into the fold (the sign of q4 that closes the capsules, by finite difference): without the pair
     the task brings the wrist meshes 8 mm nearer the forearm's within 0.6 s; with it the Coal mesh distance
     closes by under 1 mm. The capsules do creep closer (the row is weighted, W = 1e4 against a task asking
-    2 rad/s; without recovery nothing pushes back: 2.4 mm in 1 s, docs/robots.md)."""
+    2 rad/s; with nothing near, nothing pushes back: 2.4 mm in 1 s, docs/robots.md)."""
     if backend == "kernel":
         request.getfixturevalue("kernel_built")
     robot = ur5()
@@ -324,3 +324,20 @@ def test_a_task_folding_the_wrist_into_the_forearm_is_held_off_the_forearm_mesh(
     assert free_mesh.min() < m0 - 0.005 and free_caps.min() < d0 - 0.005, (free_mesh.min(), free_caps.min())
     assert held_mesh.min() > m0 - 0.001, (held_mesh.min(), m0)
     assert held_caps.min() > d0 - 0.005, (held_caps.min(), d0)
+
+
+@pytest.mark.usefixtures("kernel_built")
+@pytest.mark.parametrize("mode", ["I", "II", "III"])
+def test_an_overlapping_start_pressed_by_a_sphere_keeps_the_wrist_off_the_forearm(mode):
+    """Study start 184: the capsules 5.7 mm into each other, the meshes 14 mm apart. Under the sphere's push
+    a pair that only stopped its capsules closing let the wrist_2 mesh slide into the forearm's (in contact
+    from t = 1.63 s, the capsule distance held at -6 mm: the bound is loose by 2 cm there); recovering the
+    share a_max of the gap while the sphere engages keeps the meshes apart (the study's judge, Coal)."""
+    from cobot_avoidance.approach import law_setup, run_approach
+
+    robot = ur5()
+    ap = approach_scenario(184, (0.1, 0.5), robot, **LEGACY)
+    assert coal_capsule_distance(robot, ap.scenario.q0) < 0.0 < _mesh_distances(robot, ap.scenario.q0)[1]
+    params, _ = law_setup("safe")
+    r = run_approach(ap, mode, True, robot, params=params, robot_model=None)
+    assert not r.self_collided and r.min_self_distance_m > 0.0, r.min_self_distance_m

@@ -1245,7 +1245,7 @@ typedef struct {
     double distance, x, point[3], witness[3], normal[3], velocity[3], J0p[3 * NJ_MAX];
     double radius, activation, direction[3], escape[3], escape_weight;
     double hold;     /* the distance the smooth law's damper keeps, in [m]; < 0: from P_o's speed (hold_distance) */
-    int recover;     /* the damper pushes back out to the hold (laws.Contact.recover); 0: only stops the closing */
+    double recover;  /* the share of the gap below the hold the damper recovers (laws.Contact.recover), 0..1 */
     long long order; /* position in controller._pairs' list: segment-major obstacle pairs, then the extra ones */
     int jacobian;    /* J0p computed */
     int directed;    /* direction, escape and escape_weight computed (contact_direction) */
@@ -1537,7 +1537,7 @@ static void contact(const Step *st, int s, Py_ssize_t m, double distance, double
     c->distance = distance;
     c->x = x;
     c->hold = -1.0;
-    c->recover = 1;
+    c->recover = 1.0;
     c->order = pair_order(st, s, m);
     for (int i = 0; i < 3; i++)
         c->point[i] = st->sg.a[s][i] + x * st->sg.dl[s][i];
@@ -1586,7 +1586,7 @@ typedef struct {
     Py_ssize_t code;                /* Contact.obstacle: FLOOR_CODE or SELF_CODE - k */
     double distance, x, point[3], witness[3], normal[3];
     double hold;                    /* the damper's hold distance [m]; < 0: r_min */
-    int recover;                    /* the damper pushes back out to the hold (0: only stops the closing) */
+    double recover;                 /* the share of the gap below the hold the damper recovers (laws.Contact.recover) */
 } Candidate;
 
 /* environment.Floor.candidates: for every segment the floor can approach, its lower end's distance
@@ -1621,7 +1621,7 @@ static int floor_candidates(const Step *st, double below, Candidate *out)
         c->normal[0] = c->normal[1] = 0.0;
         c->normal[2] = 1.0;
         c->hold = -1.0;
-        c->recover = 1;
+        c->recover = 1.0;
         n++;
     }
     return n;
@@ -1678,7 +1678,7 @@ static int capsule_candidates(const Step *st, double below, Candidate *out)
         c->distance = d;
         c->x = cp[1] + x * (cp[2] - cp[1]);
         c->hold = cp[8];
-        c->recover = 0;
+        c->recover = 0.0;
         n++;
     }
     return n;
@@ -1724,7 +1724,7 @@ static int self_candidates(const Step *st, double below, Candidate *out)
         c->distance = d;
         c->x = x;
         c->hold = -1.0;
-        c->recover = 1;
+        c->recover = 1.0;
         n++;
     }
     return n + capsule_candidates(st, below, out + n);
@@ -2109,12 +2109,12 @@ static double hold_distance(double speed, const Prm *p)
 
 /* laws._gap: the approach speed of the obstacle's closest point towards P_r [m/s], and d - d_hold [m]
  * (d_hold: Contact.hold where given, r_min for the floor and self pairs, times `yield` for those: 1 for
- * the floor's, laws.yielded); never below 0 for a contact that does not recover (Contact.recover 0). */
-static double gap(const Contact *c, const Prm *p, double yield, double *approach)
+ * the floor's, laws.yielded); below the hold scaled by `recover` (Contact.recover, raised by yielded). */
+static double gap(const Contact *c, const Prm *p, double yield, double recover, double *approach)
 {
     *approach = dot3(c->direction, c->velocity);
     const double g = c->distance - (c->hold >= 0.0 ? yield * c->hold : hold_distance(sqrt(dot3(c->velocity, c->velocity)), p));
-    return c->recover || g > 0.0 ? g : 0.0;
+    return g >= 0.0 ? g : recover * g;
 }
 
 /* laws._braking: the acceleration the joints can plan to brake with along `row` (inf without limits). */
@@ -2125,17 +2125,17 @@ static double braking(const Step *st, const double *row)
 
 /* laws.row_target: the least normal speed of the contact's repulsion row `row`, in [m/s]: the approach
  * speed less k_e (d - d_hold), a velocity damper with the CLIK gain, shaped so the joints can brake it. */
-static double row_target(const Step *st, const Contact *c, const double *row, double yield)
+static double row_target(const Step *st, const Contact *c, const double *row, double yield, double recover)
 {
-    double approach, g = gap(c, st->prm, yield, &approach);
+    double approach, g = gap(c, st->prm, yield, recover, &approach);
     double sg = g > 0.0 ? 1.0 : (g < 0.0 ? -1.0 : 0.0);
     return approach - sg * shaped_gain(fabs(g), st->prm->k_e, braking(st, row), st->delay);
 }
 
 /* laws.escape_target: the least speed along a blocked contact's escape row `row`, in [m/s]. */
-static double escape_target(const Step *st, const Contact *c, const double *row, double yield)
+static double escape_target(const Step *st, const Contact *c, const double *row, double yield, double recover)
 {
-    double approach, g = gap(c, st->prm, yield, &approach);
+    double approach, g = gap(c, st->prm, yield, recover, &approach);
     if (g >= 0.0)
         return 0.0;
     return c->escape_weight * shaped_gain(-g, st->prm->k_e, braking(st, row), st->delay);
@@ -2155,17 +2155,22 @@ static double *add_row(Rows *R, const double *v, const double *J0p, int nj, doub
 /* laws.yielded: the factor 1 - a of a self pair's hold distance, a the largest a_v of an obstacle's pair
  * (obstacle >= 0) among the engaged on either of its segments (the contact's and SELF_CODE - code); 1 for
  * an obstacle's own pair and for the floor's (the table does not move: its margin holds). */
-static double yielded(const Contact *c, Contact *const *engaged, int ne)
+static double yielded(const Contact *c, Contact *const *engaged, int ne, double *recover)
 {
+    *recover = c->recover;
     if (c->obstacle > SELF_CODE)
         return 1.0;
     Py_ssize_t other = SELF_CODE - c->obstacle;
-    double a = 0.0;
+    double a = 0.0, a_max = 0.0; /* on the pair's two segments; on any (the recovered share) */
     for (int i = 0; i < ne; i++) {
         const Contact *e = engaged[i];
         if (e->obstacle >= 0 && (e->segment == c->segment || e->segment == other) && e->activation > a)
             a = e->activation;
+        if (e->obstacle >= 0 && e->activation > a_max)
+            a_max = e->activation;
     }
+    if (*recover < a_max)
+        *recover = a_max;
     return 1.0 - a;
 }
 
@@ -2200,12 +2205,12 @@ static double smooth_rows(const Step *st, Contact *const *engaged, int ne, const
     R->count = 0;
     for (int i = 0; i < ne; i++) {
         const Contact *c = engaged[i];
-        double yield = yielded(c, engaged, ne);
+        double recover, yield = yielded(c, engaged, ne, &recover);
         double *row = add_row(R, c->direction, c->J0p, nj, PRIORITY_WEIGHT * c->activation, 1);
-        R->b[R->count++] = row_target(st, c, row, yield);
+        R->b[R->count++] = row_target(st, c, row, yield, recover);
         if (c->escape_weight > 0.0) { /* the blocked row's push, across it */
             row = add_row(R, c->escape, c->J0p, nj, PRIORITY_WEIGHT * c->activation * c->escape_weight, 1);
-            R->b[R->count++] = escape_target(st, c, row, yield);
+            R->b[R->count++] = escape_target(st, c, row, yield, recover);
         }
         if (c->activation > top)
             top = c->activation;

@@ -35,10 +35,11 @@ with a ``candidates`` method, listed by :func:`sources`; neither the controller 
   of its links meet (the UR5's wrist folding into its forearm), a pair of capsules fitted to the
   collision meshes of those parts, each on the line of one of the robot's segments, seen by the self
   clearance only (obstacles keep measuring the segment capsules). Same d_o, normal and witness as a
-  segment pair, with the pair's own radii; the damper keeps the pair's ``hold`` but never pushes it apart
-  (``Contact.recover`` false): the capsules bound the meshes from outside, so a configuration inside
-  the hold, or with the capsules overlapping, is not a collision, and an arm started there must not move
-  by itself with nothing near. Inside the hold the row only forbids closing further (ḋ_o ≥ 0).
+  segment pair, with the pair's own radii; the damper keeps the pair's ``hold`` but does not push it
+  apart by itself (``Contact.recover`` 0): the capsules bound the meshes from outside, so a configuration
+  inside the hold, or with the capsules overlapping, is not a collision, and an arm started there must
+  not move with nothing near. Inside the hold the row only forbids closing further (ḋ_o ≥ 0); while an
+  obstacle engages the arm it recovers the share a_max of the gap (:func:`~cobot_avoidance.laws.yielded`).
 
 Distances in [m]; the ``code`` of a candidate becomes ``Contact.obstacle``: :data:`FLOOR` for the
 floor, ``SELF - k`` for segment k of the robot itself (always negative: never an obstacle index).
@@ -77,8 +78,8 @@ class Candidate:
         normal: Unit normal from P_o towards P_r.
         carrier: Joint carrying P_o (its velocity is that joint's point velocity); 0, the world, for a still P_o.
         hold: The gap the smooth law's damper keeps, in [m]; ``None``: r_min (the controller's).
-        recover: Whether the damper pushes the pair back out to ``hold`` from inside it (False: it only
-            keeps the gap from closing further, :class:`CapsulePair`).
+        recover: The share of the gap below ``hold`` the damper pushes back out of (``laws.Contact.recover``;
+            0 for a :class:`CapsulePair`).
     """
 
     segment: int
@@ -90,7 +91,7 @@ class Candidate:
     normal: np.ndarray
     carrier: int = 0
     hold: float | None = None
-    recover: bool = True
+    recover: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -255,7 +256,7 @@ class SelfPairs:
             n = (pr - po) / gap if gap > SELF_GAP_EPS else np.zeros(3)
             s, o = c.segment
             out.append(Candidate(s, SELF - o, d, c.t0[0] + x * (c.t1[0] - c.t0[0]), pr, po + n * c.radius[1], n,
-                                 int(self._joints[o]), c.hold, False))
+                                 int(self._joints[o]), c.hold, 0.0))
         return out
 
 

@@ -123,10 +123,11 @@ class Contact:
         hold: The distance the smooth law's damper keeps from it, in [m]; ``None``: from P_o's speed
             (:func:`hold_distance`). The floor and the robot's own links are held at r_min
             (:mod:`cobot_avoidance.environment`; a self-only capsule pair at its own hold).
-        recover: Whether the damper pushes P_r back out to the hold distance from inside it (the default);
-            False: inside it the row only keeps d_o from closing (:func:`row_target` asks ḋ_o ≥ 0), so the
-            pair never moves an arm at rest (a robot's self-only capsule pairs, which bound its meshes from
-            outside: :class:`~cobot_avoidance.environment.CapsulePair`).
+        recover: The share, in [0, 1], of the gap below the hold distance that the damper pushes P_r back
+            out of (1, the default: all of it). 0: inside the hold the row only keeps d_o from closing
+            (:func:`row_target` asks ḋ_o ≥ 0), so the pair never moves an arm at rest; a robot's self-only
+            capsule pairs (:class:`~cobot_avoidance.environment.CapsulePair`, which bound its meshes from
+            outside) come with 0 and recover only while an obstacle engages the arm (:func:`yielded`).
     """
 
     segment: int
@@ -142,7 +143,7 @@ class Contact:
     activation: float
     witness_velocity: np.ndarray | None = None
     hold: float | None = None
-    recover: bool = True
+    recover: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -431,13 +432,13 @@ def hold_distance(speed: float, r_min: float, v_inf: float, v_sup: float) -> flo
 
 
 def _gap(c: Contact, inp: "LawInput") -> tuple[float, float]:
-    """(approach speed of the obstacle's closest point towards P_r [m/s], gap d − d_hold [m]; for a contact
-    that does not recover (``Contact.recover`` false) the gap is never below 0: inside the hold the damper
+    """(approach speed of the obstacle's closest point towards P_r [m/s], gap d − d_hold [m]; below the hold
+    the gap is scaled by ``Contact.recover``: with 0 it is never below 0, and inside the hold the damper
     only stops the closing)."""
     v = c.witness_velocity if c.witness_velocity is not None else np.zeros(3)
     hold = c.hold if c.hold is not None else hold_distance(float(np.linalg.norm(v)), inp.r_min, inp.v_inf, inp.v_sup)
     gap = c.distance - hold
-    return float(c.direction @ v), gap if c.recover else max(gap, 0.0)
+    return float(c.direction @ v), gap if gap >= 0.0 else c.recover * gap
 
 
 def _braking(row: np.ndarray, inp: "LawInput") -> float:
@@ -479,18 +480,27 @@ def yielded(engaged: Sequence[Contact]) -> list[Contact]:
     not move, and a link that gave way towards it was pinned there by the limb (issue 10's approach
     study, safe preset, mode I: seeds 0 and 340, the arm pressed 2.8 cm below the table
     top with the sphere in it; holding r_min, both clear it and mode I meets 2 -> 1 spheres in 200
-    throws, held-out seeds 1 -> 0)."""
+    throws, held-out seeds 1 -> 0).
+
+    A self pair that does not recover (``Contact.recover`` below 1: a robot's self-only capsule pairs)
+    recovers the share a_max of its gap below the hold, a_max the largest a_v of any obstacle's pair:
+    with nothing near, an arm inside such a hold stays at rest (it only stops closing); once an obstacle
+    engages, the arm moves anyway and restores the margin (issue: the UR5's study start 184, capsules
+    5.7 mm into each other with the meshes 14 mm apart, slid into contact under a sphere's push while the
+    capsule distance held)."""
     pressed: dict[int, float] = {}
     for c in engaged:
         if c.obstacle >= 0:
             pressed[c.segment] = max(pressed.get(c.segment, 0.0), c.activation)
     if not pressed:
         return list(engaged)
+    a_max = max(pressed.values())
     out = []
     for c in engaged:
         if c.obstacle <= SELF_CODE and c.hold is not None:  # the other link: segment SELF_CODE − code
             a = max(pressed.get(c.segment, 0.0), pressed.get(SELF_CODE - c.obstacle, 0.0))
             c = replace(c, hold=c.hold * (1.0 - a)) if a > 0.0 else c
+            c = replace(c, recover=a_max) if c.recover < a_max else c
         out.append(c)
     return out
 
