@@ -155,9 +155,10 @@ def test_panda_ill_conditioned_solve_is_the_same_on_both_backends_to_1e_9(monkey
 
 
 # Configurations (from a random search) where the law's closest engaged pair is the floor's or a self
-# pair, 0.2 < a_v < 1, with no obstacle at all.
+# pair, 0.2 < a_v < 1, with no obstacle at all. (The UR5's floor case was redrawn when the robot got its
+# self-only capsule pair, which is the closer engaged pair at the former one.)
 ENVIRONMENT_ONLY = {
-    ("ur5", "floor"): [-1.90132799, -0.14344841, -0.71723192, 0.71562336, -1.5694157, -2.51030664],
+    ("ur5", "floor"): [2.43861933, -1.72241318, -2.35899236, -1.32995708, 0.541127175, 0.339860649],
     ("ur5", "self"): [-1.53750142, -1.72364039, -2.50781662, -0.349305644, -1.08938708, -0.00119004659],
     ("panda", "floor"): [2.98367306, -0.07794612, -2.71951766, -2.65223036, 1.75332606, 2.50556371, 2.88917976],
     ("panda", "self"): [0.58396564, -1.50735219, 2.13553858, 0.05966438, 0.06841688, 1.58983568, -2.21217109],
