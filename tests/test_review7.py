@@ -190,12 +190,12 @@ def _mesh_gap(q, a: str, b: str) -> float:
                                gdata.oMg[j], coal.DistanceRequest(), coal.DistanceResult()))
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "review7: after a sphere pressed the low forearm down past the table (floor margin held at r_min, the "
-    "held rotations at 0.01 of the floor's row), mode III's recovery folds wrist 3 into the forearm (meshes "
-    "meet at t = 1.48-1.58 s); the capsule pair forearm-wrist 3 is not a self pair (within r_min at q0), so "
-    "nothing holds it. 53e1a03 alone and main 3ccd4d7 keep 1.9 cm between them, and modes I, II 2.0 cm"))
 def test_a_low_forearm_pressed_by_a_sphere_does_not_fold_the_wrist_into_it_in_mode_iii():
+    """Review7 (a strict xfail until the UR5 got its self-only capsule pair, robots/ur5.toml): after a sphere
+    pressed the low forearm down past the table (floor margin held at r_min, the held rotations at 0.01 of
+    the floor's row), mode III's recovery folded wrist 3 into the forearm (meshes met at t = 1.48-1.58 s):
+    the segment capsules F-G|C1-D are within r_min at q0, so no self pair watched them. The forearm-tube |
+    wrist-3-axis pair now holds them apart (oracle: Coal's mesh distance)."""
     traj = _squeeze_run("III")
     gaps = [_mesh_gap(q, "forearm_link_0", "wrist_3_link_0") for q in traj.q[::4]]
     assert min(gaps) > 0.0, (min(gaps), 4 * int(np.argmin(gaps)))
