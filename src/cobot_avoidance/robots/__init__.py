@@ -264,7 +264,7 @@ def _self_capsules(data: dict, segment_names: list[str], label: str) -> tuple[Se
     for i, t in enumerate(raw):
         where = f"self_capsules[{i}]."
         _unknown_keys(t, SELF_CAPSULE_KEYS, label, where)
-        ends = {}
+        ends: dict[str, tuple[str, tuple[float, float], float]] = {}
         for side in ("distal", "proximal"):
             seg = _string(t, side, label, where)
             if seg not in segment_names:
@@ -276,11 +276,12 @@ def _self_capsules(data: dict, segment_names: list[str], label: str) -> tuple[Se
             radius = t.get(f"{side}_radius")
             if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not radius > 0.0:
                 raise _fail(label, f"{where}{side}_radius", f"must be a number > 0, got {radius!r}", "a radius in m")
-            ends[side] = (seg, along, float(radius))
+            ends[side] = (seg, (along[0], along[1]), float(radius))
         hold = t.get("hold")
         if isinstance(hold, bool) or not isinstance(hold, (int, float)) or not hold >= 0.0:
             raise _fail(label, where + "hold", f"must be a number >= 0, got {hold!r}", "a gap in m")
-        out.append(SelfCapsuleSpec(*ends["distal"], *ends["proximal"], float(hold)))
+        (d, d_along, d_r), (p, p_along, p_r) = ends["distal"], ends["proximal"]
+        out.append(SelfCapsuleSpec(d, d_along, d_r, p, p_along, p_r, float(hold)))
     return tuple(out)
 
 
