@@ -831,13 +831,14 @@ class Controller:
         J0p = point_jacobian(kin, int(self._seg_joint[s]), point)
         if p.radius_speed == "relative":  # relative to P_r under the previous command
             speed_vec = speed_vec - J0p @ self.last_qd
+        person = self._is_person(obstacles, m)
         if p.radius_model == "iso15066":                                            # shaping: r = S_p
-            r = self._iso_radius(obstacles.kind(m).startswith("human:"), distance, normal, speed_vec, J0p)
+            r = self._iso_radius(person, distance, normal, speed_vec, J0p)
         else:
             r = safety_radius(float(np.linalg.norm(speed_vec)), p)                  # shaping, Fig. 4a
         a_v = activation(distance, r, p.r_min) if self.avoidance else 0.0
         direction, esc, w = repulsion_direction(normal, b - a, J0p, speed_vec)
-        hold = p.r_min if self._is_person(obstacles, m) else None   # a person: r_min (laws.hold_distance)
+        hold = p.r_min if person else None                          # a person: r_min (laws.hold_distance)
         return laws.Contact(s, m, distance, point, witness, J0p, direction, esc, w, r, a_v, speed_vec, hold=hold)
 
     def _is_person(self, obstacles: Obstacles, m: int) -> bool:

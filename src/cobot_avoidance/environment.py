@@ -118,11 +118,18 @@ class CapsulePair:
             out += [a + self.t0[k] * (b - a), a + self.t1[k] * (b - a)]
         return tuple(out)
 
+    def closest(self, points: np.ndarray, seg_a: np.ndarray, seg_b: np.ndarray) -> tuple[float, float, np.ndarray,
+                                                                                          np.ndarray]:
+        """(the capsules' surface distance [m], negative where they overlap; the place x in [0, 1] of the
+        closest point along the distal core; the closest points of the distal and the proximal core [m])."""
+        p0, q0, p1, q1 = self.cores(points, seg_a, seg_b)
+        g, xs, ys = segment_segment_distances(p0[None], q0[None], p1[None], q1[None])
+        x, y = float(xs[0, 0]), float(ys[0, 0])
+        return float(g[0, 0]) - self.radius[0] - self.radius[1], x, p0 + x * (q0 - p0), p1 + y * (q1 - p1)
+
     def distance(self, points: np.ndarray, seg_a: np.ndarray, seg_b: np.ndarray) -> float:
         """The capsules' surface distance, in [m] (negative: they overlap)."""
-        p0, q0, p1, q1 = self.cores(points, seg_a, seg_b)
-        g, _, _ = segment_segment_distances(p0[None], q0[None], p1[None], q1[None])
-        return float(g[0, 0]) - self.radius[0] - self.radius[1]
+        return self.closest(points, seg_a, seg_b)[0]
 
 
 def capsule_pairs(robot) -> tuple[CapsulePair, ...]:
@@ -245,13 +252,9 @@ class SelfPairs:
         proximal capsule's surface, x = P_r's place on the distal segment's line (module docstring)."""
         out = []
         for c in self.capsules:
-            p0, q0, p1, q1 = c.cores(points, seg_a, seg_b)
-            g, xs, ys = segment_segment_distances(p0[None], q0[None], p1[None], q1[None])
-            d = float(g[0, 0]) - c.radius[0] - c.radius[1]
+            d, x, pr, po = c.closest(points, seg_a, seg_b)
             if not d < below:
                 continue
-            x, y = float(xs[0, 0]), float(ys[0, 0])
-            pr, po = p0 + x * (q0 - p0), p1 + y * (q1 - p1)
             gap = float(np.linalg.norm(pr - po))
             n = (pr - po) / gap if gap > SELF_GAP_EPS else np.zeros(3)
             s, o = c.segment
