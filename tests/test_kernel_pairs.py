@@ -74,6 +74,21 @@ def _state(robot: Robot, rng) -> tuple[np.ndarray, Target, Obstacles, np.ndarray
 
 
 @pytest.mark.usefixtures("kernel_built")
+def _same_steps(fast: Controller, plain: Controller, q: np.ndarray, target: Target, obstacles: Obstacles,
+                last_qd: np.ndarray, command_follows_pair: bool) -> np.ndarray:
+    """One step of both backends from the previous command ``last_qd`` [rad/s]: the same engaged pair and
+    the same result (tests/test_kernel_smooth.assert_same_step). Returns the previous result they started from."""
+    last = np.zeros_like(fast._last)
+    last[OUT_QD:OUT_QD + fast.robot.nv] = last_qd
+    fast._last, plain._last = last.copy(), last.copy()
+    a = fast.step(q, target, obstacles).out.copy()
+    b = plain.step(q, target, obstacles).out.copy()
+    assert fast.last_engaged == plain.last_engaged
+    assert_same_step(a, b, fast.params.dt, command_follows_pair,
+                     functools.partial(reference_floor, plain, q, target, obstacles, last))
+    return last
+
+
 @pytest.mark.parametrize("variant", list(VARIANTS))
 @pytest.mark.parametrize("name", ["panda", "ur5"])
 def test_the_skipped_and_lazily_directed_pairs_change_no_field(name, variant):
@@ -84,14 +99,7 @@ def test_the_skipped_and_lazily_directed_pairs_change_no_field(name, variant):
     seen = dict(skipped=0, kept=0, near=0, candidates=0, not_engaged=0, engaged=0, law_self=0)
     for _ in range(60):
         q, target, obstacles, last_qd = _state(robot, rng)
-        last = np.zeros_like(fast._last)
-        last[OUT_QD:OUT_QD + robot.nv] = last_qd
-        fast._last, plain._last = last.copy(), last.copy()
-        a = fast.step(q, target, obstacles).out.copy()
-        b = plain.step(q, target, obstacles).out.copy()
-        assert fast.last_engaged == plain.last_engaged
-        assert_same_step(a, b, fast.params.dt, fast.params.law == "paper",
-                         functools.partial(reference_floor, plain, q, target, obstacles, last))
+        last = _same_steps(fast, plain, q, target, obstacles, last_qd, fast.params.law == "paper")
         slack = np.array(list(_bound_slack(fast, q).values()))
         skipped, kept, near = int((slack >= 0.0).sum()), int((slack < 0.0).sum()), int((abs(slack) < 0.005).sum())
         plain._last = last.copy()
@@ -173,14 +181,7 @@ def test_the_capsule_pair_within_its_hold_steps_the_same_on_both_backends(varian
         _, target, obstacles, last_qd = _state(robot, rng)
         pose = robot.ee_pose(q)
         target = Target(pose.translation + rng.normal(0.0, 0.05, 3), pose.rotation)
-        last = np.zeros_like(fast._last)
-        last[OUT_QD:OUT_QD + robot.nv] = last_qd
-        fast._last, plain._last = last.copy(), last.copy()
-        a = fast.step(q, target, obstacles).out.copy()
-        b = plain.step(q, target, obstacles).out.copy()
-        assert fast.last_engaged == plain.last_engaged
-        assert_same_step(a, b, fast.params.dt, False,
-                         functools.partial(reference_floor, plain, q, target, obstacles, last))
+        last = _same_steps(fast, plain, q, target, obstacles, last_qd, False)
         d = cap.distance(robot.kinematics(q).points, *robot.segment_endpoints)
         seen["inside"] += 0.0 <= d < cap.hold
         seen["overlap"] += d < 0.0
