@@ -197,8 +197,8 @@ hold = 0.01
 @pytest.mark.parametrize("old, new, says", [
     ('distal = "A-B"', 'distal = "A-C"', "self_capsules[0].distal names no segment ('A-C')"),
     ("distal_along = [0.0, 0.1]", "distal_along = [0.1, 0.0]", "self_capsules[0].distal_along must rise"),
-    ("proximal_radius = 0.04", "proximal_radius = 0", "self_capsules[0].proximal_radius must be a number > 0"),
-    ("hold = 0.01", "hold = -0.01", "self_capsules[0].hold must be a number >= 0"),
+    ("proximal_radius = 0.04", "proximal_radius = 0", "self_capsules[0].proximal_radius must be a finite number > 0"),
+    ("hold = 0.01", "hold = -0.01", "self_capsules[0].hold must be a finite number >= 0"),
     ("hold = 0.01", "hold = 0.01\nradius = 1", "self_capsules[0].radius is an unknown key"),
 ])
 def test_a_bad_record_is_a_one_line_input_error(old, new, says):

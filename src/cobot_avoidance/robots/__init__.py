@@ -37,6 +37,7 @@ between consecutive ones and one to the end-effector frame.
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -44,6 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError, kind_of
+from ..layout import SELF_CAPSULES_MAX
 
 #: Keys of a spec file, of a point and of a segment.
 SPEC_KEYS = ("name", "source", "urdf", "ee_frame", "q0", "lock", "points", "segments", "qdd_max", "qddd_max",
@@ -175,13 +177,27 @@ def _string(table: dict, key: str, label: str, where: str) -> str:
     return value
 
 
-def _floats(value: Any, n: int | None, label: str, where: str, unit: str) -> tuple[float, ...]:
+def _floats(value: Any, n: int | None, label: str, where: str, unit: str, finite: bool = True) -> tuple[float, ...]:
+    """An array of ``n`` numbers (any count with None), finite unless ``finite`` is False (TOML has inf and
+    nan: an infinite radius or range loaded and drove the arm 1 m off a hold task, review 8)."""
     ok = isinstance(value, list) and (n is None or len(value) == n) and all(
-        isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)
+        _is_number(x) and (math.isfinite(x) or not finite) for x in value)
     if not ok:
-        count = f"{n} numbers" if n is not None else "numbers"
-        raise _fail(label, where, f"must be an array of {count} in {unit}, got {kind_of(value)}", "see docs/robots.md")
+        numbers = "finite numbers" if finite else "numbers"
+        count = f"{n} {numbers}" if n is not None else numbers
+        raise _fail(label, where, f"must be an array of {count} in {unit}, got {_shown(value)}", "see docs/robots.md")
     return tuple(float(x) for x in value)
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _shown(value: Any) -> str:
+    """A value as an error shows it: a list of numbers as written (so that an inf is seen), else its kind."""
+    if isinstance(value, list) and len(value) <= 8 and all(_is_number(x) for x in value):
+        return repr(value)
+    return kind_of(value)
 
 
 def _unknown_keys(table: dict, valid: tuple[str, ...], label: str, where: str) -> None:
@@ -243,7 +259,7 @@ def spec_from_dict(data: dict, label: str, base_dir: Path | None = None) -> Robo
     limits = {}
     for key, unit in (("qdd_max", "rad/s2"), ("qddd_max", "rad/s3")):
         if key in data:
-            values = _floats(data[key], None, label, key, unit)
+            values = _floats(data[key], None, label, key, unit, finite=False)  # inf: no limit on that joint
             if not all(v > 0.0 for v in values):
                 raise _fail(label, key, "must hold positive numbers", f"one limit > 0 per joint, in {unit}")
             limits[key] = values
@@ -256,10 +272,14 @@ def spec_from_dict(data: dict, label: str, base_dir: Path | None = None) -> Robo
 
 
 def _self_capsules(data: dict, segment_names: list[str], label: str) -> tuple[SelfCapsuleSpec, ...]:
-    """The spec's ``self_capsules`` tables, checked (names, ranges in [m], radii > 0, hold >= 0)."""
+    """The spec's ``self_capsules`` tables, checked (names, finite ranges in [m], finite radii > 0, finite
+    hold >= 0, at most ``layout.SELF_CAPSULES_MAX`` records: the compiled step's capacity, which the
+    numpy path shares so that a spec runs the same on both)."""
     raw = data.get("self_capsules", [])
     if not isinstance(raw, list) or not all(isinstance(t, dict) for t in raw):
         raise _fail(label, "self_capsules", f"must be an array of tables, got {kind_of(raw)}", "see docs/robots.md")
+    if len(raw) > SELF_CAPSULES_MAX:
+        raise _fail(label, "self_capsules", f"has {len(raw)} records", f"at most {SELF_CAPSULES_MAX}")
     out = []
     for i, t in enumerate(raw):
         where = f"self_capsules[{i}]."
@@ -274,12 +294,13 @@ def _self_capsules(data: dict, segment_names: list[str], label: str) -> tuple[Se
                 raise _fail(label, f"{where}{side}_along", f"must rise, got {list(along)}",
                             "[s0, s1] with s0 < s1, in m")
             radius = t.get(f"{side}_radius")
-            if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not radius > 0.0:
-                raise _fail(label, f"{where}{side}_radius", f"must be a number > 0, got {radius!r}", "a radius in m")
+            if not _is_number(radius) or not 0.0 < radius < math.inf:
+                raise _fail(label, f"{where}{side}_radius", f"must be a finite number > 0, got {radius!r}",
+                            "a radius in m")
             ends[side] = (seg, (along[0], along[1]), float(radius))
         hold = t.get("hold")
-        if isinstance(hold, bool) or not isinstance(hold, (int, float)) or not hold >= 0.0:
-            raise _fail(label, where + "hold", f"must be a number >= 0, got {hold!r}", "a gap in m")
+        if not _is_number(hold) or not 0.0 <= hold < math.inf:
+            raise _fail(label, where + "hold", f"must be a finite number >= 0, got {hold!r}", "a gap in m")
         (d, d_along, d_r), (p, p_along, p_r) = ends["distal"], ends["proximal"]
         out.append(SelfCapsuleSpec(d, d_along, d_r, p, p_along, p_r, float(hold)))
     return tuple(out)
