@@ -78,8 +78,9 @@ class Candidate:
         normal: Unit normal from P_o towards P_r.
         carrier: Joint carrying P_o (its velocity is that joint's point velocity); 0, the world, for a still P_o.
         hold: The gap the smooth law's damper keeps, in [m]; ``None``: r_min (the controller's).
-        recover: The share of the gap below ``hold`` the damper pushes back out of (``laws.Contact.recover``;
-            0 for a :class:`CapsulePair`).
+        recover: The share of the gap below ``hold`` the damper pushes back out of (``laws.Contact.recover``):
+            0 for every source, the arm's own margins never push it by themselves (module docstring);
+            :func:`~cobot_avoidance.laws.yielded` raises it while an obstacle engages the arm.
     """
 
     segment: int
@@ -91,7 +92,7 @@ class Candidate:
     normal: np.ndarray
     carrier: int = 0
     hold: float | None = None
-    recover: float = 1.0
+    recover: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -195,7 +196,7 @@ class Floor:
             p = a + x * (b - a)
             d = float(p[2]) - self.height - float(link_r[s])
             if d < below:
-                out.append(Candidate(int(s), FLOOR, d, x, p, np.array([p[0], p[1], self.height]), _UP))
+                out.append(Candidate(int(s), FLOOR, d, x, p, np.array([p[0], p[1], self.height]), _UP, recover=0.0))
         return out
 
 
@@ -244,7 +245,7 @@ class SelfPairs:
             s, o = int(self._near[k]), int(self._far[k])
             n = (p1[k] - p2[k]) / gap[k] if gap[k] > SELF_GAP_EPS else np.zeros(3)
             w = p2[k] + n * self._fitted[o]  # the other capsule's surface point nearest P_r
-            out.append(Candidate(s, SELF - o, float(d[k]), float(x[k]), p1[k], w, n, int(self._joints[o])))
+            out.append(Candidate(s, SELF - o, float(d[k]), float(x[k]), p1[k], w, n, int(self._joints[o]), recover=0.0))
         return out
 
     def _capsule_candidates(self, points, seg_a, seg_b, below) -> list[Candidate]:
