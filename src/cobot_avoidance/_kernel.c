@@ -1761,7 +1761,8 @@ static void relative_jacobian(const Kinematics *k, int nj, int jr, const double 
  * relative Jacobian J_r(P_r) - J_o(P_o) of the two points (J_o zero for the world's carrier 0, the floor), so the
  * row n^T J_0p qd is d(d_o)/dt and the witness velocity is zero; r (Fig. 4a) from P_o's velocity under
  * the previous command (relative to P_r's, -J_0p last_qd, with radius_speed "relative"), a_v (eq. 13),
- * d-hat_o without an escape; held at r_min by the smooth law's damper. Pairs whose normal row n^T J_0p
+ * d-hat_o without an escape; held at r_min by the smooth law's damper, recovering only while an obstacle
+ * engages the arm (the candidates' recover 0, yielded). Pairs whose normal row n^T J_0p
  * is zero are left out. Their order follows the obstacle pairs' (`first`). Returns their number. */
 static int extra_contacts(const Step *st, Contact *out)
 {

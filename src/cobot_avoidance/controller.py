@@ -927,8 +927,10 @@ class Controller:
         two points under the same q̇ (J_o zero for the floor), so the row n̂ᵀ J_0p q̇ is ḋ_o and the
         witness velocity is zero; r from P_o's speed under the previous command (Fig. 4a; relative to
         P_r's with ``radius_speed = "relative"``), a_v (eq. 13), d̂_o; the damper of the smooth law keeps
-        r_min from them. A pair whose normal row n̂ᵀJ_0p is zero (no command can change d_o, e.g. a
-        point on the shoulder axis above the floor) is left out. They get no escape row (that of a
+        r_min from them (a self-only capsule pair's own hold), pushing back out of it only while an obstacle
+        engages the arm (``Contact.recover`` 0 from the sources, :func:`laws.yielded`). A pair whose normal
+        row n̂ᵀJ_0p is zero (no command can change d_o, e.g. a point on the shoulder axis above the floor) is
+        left out. They get no escape row (that of a
         blocked direction, :func:`~cobot_avoidance.geometry.repulsion_direction`): sliding along a plane
         never changes its distance, and a self pair whose relative normal row is blocked is one the arm
         cannot close either (both links move together); its escape, one-sided along a tangent whose sign

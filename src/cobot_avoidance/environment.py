@@ -41,6 +41,13 @@ with a ``candidates`` method, listed by :func:`sources`; neither the controller 
   not move with nothing near. Inside the hold the row only forbids closing further (ḋ_o ≥ 0); while an
   obstacle engages the arm it recovers the share a_max of the gap (:func:`~cobot_avoidance.laws.yielded`).
 
+None of these margins pushes the arm by itself (every candidate's ``recover`` is 0): inside its hold, with no
+obstacle engaged, a row only stops the gap closing (ḋ_o ≥ 0), so an arm started there (a start inside the floor's
+r_min, a forearm within r_min of the base) stays at rest instead of being driven out by its own margins, an
+unexpected motion at start-up (ISO 10218-1); while an obstacle engages the arm, which then moves anyway, each
+recovers the share a_max of its gap below the hold, a_max the largest activation of an obstacle's pair
+(:func:`~cobot_avoidance.laws.yielded`). The floor's hold itself stays r_min (it does not yield).
+
 Distances in [m]; the ``code`` of a candidate becomes ``Contact.obstacle``: :data:`FLOOR` for the
 floor, ``SELF - k`` for segment k of the robot itself (always negative: never an obstacle index).
 """
