@@ -926,7 +926,10 @@ class Controller:
         (:mod:`cobot_avoidance.environment`): J_0p is the relative Jacobian J_r(P_r) − J_o(P_o) of the
         two points under the same q̇ (J_o zero for the floor), so the row n̂ᵀ J_0p q̇ is ḋ_o and the
         witness velocity is zero; r from P_o's speed under the previous command (Fig. 4a; relative to
-        P_r's with ``radius_speed = "relative"``), a_v (eq. 13), d̂_o; the damper of the smooth law keeps
+        P_r's with ``radius_speed = "relative"``) — the floor's from P_r's own speed always (the floor is
+        still: the ramp of its speed gave r_inf however fast a link came down, and a link fleeing a
+        fast throw at the speed limit crossed that region in ~20 ms and went into the table) —, a_v
+        (eq. 13), d̂_o; the damper of the smooth law keeps
         r_min from them (a self-only capsule pair's own hold), pushing back out of it only while an obstacle
         engages the arm (``Contact.recover`` 0 from the sources, :func:`laws.yielded`). A pair whose normal
         row n̂ᵀJ_0p is zero (no command can change d_o, e.g. a point on the shoulder axis above the floor) is
