@@ -292,13 +292,12 @@ def _bar_clearance(q, centre: np.ndarray) -> float:
     return float(best)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "review7: the floor's margin that no longer yields (laws.yielded) holds the low forearm's capsule r_min "
-    "above the table while the bar presses it down: the two rows, equally weighted, meet halfway and the "
-    "bar's surface comes 1-2 mm into the forearm's mesh; with the margin yielding (53e1a03 alone, main "
-    "3ccd4d7) the forearm went down towards the table and kept 1.7 cm from the bar (and off the table)"))
 @pytest.mark.parametrize("mode", ["I", "III"])
 def test_a_bar_stopping_above_a_low_forearm_does_not_reach_it(mode):
+    """Review 7's case (a strict xfail until the floor's region came from the link's own speed, merge 8f45004):
+    the floor's margin, which does not yield, and the bar's row met halfway and the bar's surface came 1-2 mm
+    into the forearm's mesh; with the floor's row engaging from r_sup as the forearm comes down it stays
+    clear (0.4 mm in mode I, 2.1 mm in mode III, Coal), and off the table."""
     traj, centre = _bar_run(mode)
     clearance = min(_bar_clearance(q, centre(t)) for q, t in zip(traj.q[::10], traj.t[::10]))
     assert clearance > 0.0, clearance
