@@ -309,7 +309,6 @@ def test_a_self_pair_row_is_the_rate_of_change_of_the_distance_between_the_two_l
     robot = Robot.load(name)
     ctrl = Controller(robot, Params.preset("safe"), backend="numpy")
     capsules = environment.capsule_pairs(robot)
-    (self_src,) = [src for src in ctrl._sources if isinstance(src, environment.SelfPairs)]
     rng = np.random.default_rng(5)
     h, checked, on_capsules = 1e-6, 0, 0
     while checked < 60:
@@ -320,8 +319,7 @@ def test_a_self_pair_row_is_the_rate_of_change_of_the_distance_between_the_two_l
             if c.obstacle > environment.SELF:  # the floor
                 continue
             o = environment.SELF - c.obstacle
-            # a segment pair, or else the self-only capsule pair of these two segments (listed after them)
-            cap = None if (c.segment, o) in self_src.pairs else next(p for p in capsules if p.segment == (c.segment, o))
+            cap = None if c.recover else next(p for p in capsules if p.segment == (c.segment, o))
             if _axis_distance(robot, q, c.segment, o, cap) < 1e-3:  # the axes meet: no derivative
                 continue
             rate = (_axis_distance(robot, q + h * qd, c.segment, o, cap)

@@ -129,7 +129,6 @@ def test_the_kernel_lists_the_reference_candidates(name, r_sup):
     rng = np.random.default_rng(int(r_sup * 100) + len(name))
     lo, hi = np.maximum(robot.lower_limit, -np.pi), np.minimum(robot.upper_limit, np.pi)
     at_risk = just_skipped = capsules = 0
-    segment_pairs = set(next(src for src in ctrl._sources if isinstance(src, environment.SelfPairs)).pairs)
     for k in range(300):
         # random, or nearly straight (every joint near 0 or pi: segments close to collinear)
         q = rng.uniform(lo, hi) if k % 2 else np.clip(rng.choice([0.0, np.pi], robot.nv)
@@ -143,9 +142,8 @@ def test_the_kernel_lists_the_reference_candidates(name, r_sup):
         np.testing.assert_allclose([x for _, _, _, x in got], [c.x for c in ref], rtol=0, atol=1e-9)
         slack = _bound_slack(ctrl, q)
         # the segment pairs' (the robot's self-only capsule pairs, which follow them, have no such bound)
-        own = [(c.segment, environment.SELF - c.code) for c in ref if c.code <= environment.SELF]
-        listed = {p for p in own if p in segment_pairs}
-        capsules += sum(p not in segment_pairs for p in own)
+        listed = {(c.segment, environment.SELF - c.code) for c in ref if c.code <= environment.SELF and c.recover}
+        capsules += sum(not c.recover for c in ref)
         at_risk += sum(-0.01 < slack[p] < 0.0 for p in listed)
         just_skipped += sum(0.0 <= v < 0.01 for v in slack.values())
     assert (at_risk >= 5 or name != "panda") and just_skipped >= 5, (at_risk, just_skipped)

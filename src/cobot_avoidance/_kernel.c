@@ -1592,8 +1592,7 @@ typedef struct {
 
 /* environment.Floor.candidates: for every segment the floor can approach, its lower end's distance
  * from the plane z = h, d_o = min(a_z, b_z) - h - r_link (the middle for a level segment), n = +z,
- * P_o = P_r projected on the plane; those with d_o < below; held at r_min, not pushed apart by itself
- * (recover 0, raised by yielded). Returns their number. */
+ * P_o = P_r projected on the plane; those with d_o < below. Returns their number. */
 static int floor_candidates(const Step *st, double below, Candidate *out)
 {
     const Segments *sg = &st->sg;
@@ -1623,7 +1622,7 @@ static int floor_candidates(const Step *st, double below, Candidate *out)
         c->normal[0] = c->normal[1] = 0.0;
         c->normal[2] = 1.0;
         c->hold = -1.0;
-        c->recover = 0.0; /* the arm's own margins never push it by themselves (yielded) */
+        c->recover = 1.0;
         n++;
     }
     return n;
@@ -1692,8 +1691,7 @@ static int capsule_candidates(const Step *st, double below, Candidate *out)
  * A pair is skipped unmeasured when a bound shows its axes at least L = below + r_fitted(o) + r_link(s) +
  * SELF_CULL_SLACK apart: the segments' bounding spheres (far_apart), or segment s's distance from o's middle
  * less o's half length (far_from_middle). Its d_o is then at least below + SELF_CULL_SLACK, and the exact test
- * (d_o < below) would leave it out too (the slack is far above the rounding of d_o, ~1e-16 m). Held at r_min,
- * not pushed apart by itself (recover 0, raised by yielded). The robot's
+ * (d_o < below) would leave it out too (the slack is far above the rounding of d_o, ~1e-16 m). The robot's
  * self-only capsule pairs follow (capsule_candidates), as in environment.SelfPairs.candidates. */
 static int self_candidates(const Step *st, double below, Candidate *out)
 {
@@ -1727,7 +1725,7 @@ static int self_candidates(const Step *st, double below, Candidate *out)
         c->distance = d;
         c->x = x;
         c->hold = -1.0;
-        c->recover = 0.0; /* the arm's own margins never push it by themselves (yielded) */
+        c->recover = 1.0;
         n++;
     }
     return n + capsule_candidates(st, below, out + n);
@@ -1761,8 +1759,7 @@ static void relative_jacobian(const Kinematics *k, int nj, int jr, const double 
  * relative Jacobian J_r(P_r) - J_o(P_o) of the two points (J_o zero for the world's carrier 0, the floor), so the
  * row n^T J_0p qd is d(d_o)/dt and the witness velocity is zero; r (Fig. 4a) from P_o's velocity under
  * the previous command (relative to P_r's, -J_0p last_qd, with radius_speed "relative"), a_v (eq. 13),
- * d-hat_o without an escape; held at r_min by the smooth law's damper, recovering only while an obstacle
- * engages the arm (the candidates' recover 0, yielded). Pairs whose normal row n^T J_0p
+ * d-hat_o without an escape; held at r_min by the smooth law's damper. Pairs whose normal row n^T J_0p
  * is zero are left out. Their order follows the obstacle pairs' (`first`). Returns their number. */
 static int extra_contacts(const Step *st, Contact *out)
 {
@@ -2161,21 +2158,17 @@ static double *add_row(Rows *R, const double *v, const double *J0p, int nj, doub
 
 /* laws.yielded: the factor 1 - a of a self pair's hold distance, a the largest a_v of an obstacle's pair
  * (obstacle >= 0) among the engaged on either of its segments (the contact's and SELF_CODE - code); 1 for
- * an obstacle's own pair and for the floor's (the table does not move: its margin holds). In `recover` the
- * contact's share of the gap below the hold that the damper recovers: for the arm's own margins (the floor's
- * and the self pairs', obstacle < 0; recover 0: never pushed by themselves) raised to a_max, the largest a_v
- * of any obstacle's pair, while one engages the arm. */
+ * an obstacle's own pair and for the floor's (the table does not move: its margin holds). */
 static double yielded(const Contact *c, Contact *const *engaged, int ne, double *recover)
 {
     *recover = c->recover;
-    if (c->obstacle >= 0)
+    if (c->obstacle > SELF_CODE)
         return 1.0;
-    const int self = c->obstacle <= SELF_CODE;
     Py_ssize_t other = SELF_CODE - c->obstacle;
     double a = 0.0, a_max = 0.0; /* on the pair's two segments; on any (the recovered share) */
     for (int i = 0; i < ne; i++) {
         const Contact *e = engaged[i];
-        if (self && e->obstacle >= 0 && (e->segment == c->segment || e->segment == other) && e->activation > a)
+        if (e->obstacle >= 0 && (e->segment == c->segment || e->segment == other) && e->activation > a)
             a = e->activation;
         if (e->obstacle >= 0 && e->activation > a_max)
             a_max = e->activation;

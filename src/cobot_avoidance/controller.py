@@ -929,10 +929,8 @@ class Controller:
         P_r's with ``radius_speed = "relative"``) — the floor's from P_r's own speed always (the floor is
         still: the ramp of its speed gave r_inf however fast a link came down, and a link fleeing a
         fast throw at the speed limit crossed that region in ~20 ms and went into the table) —, a_v
-        (eq. 13), d̂_o; the damper of the smooth law keeps
-        r_min from them (a self-only capsule pair's own hold), pushing back out of it only while an obstacle
-        engages the arm (``Contact.recover`` 0 from the sources, :func:`laws.yielded`). A pair whose normal
-        row n̂ᵀJ_0p is zero (no command can change d_o, e.g. a point on the shoulder axis above the floor) is
+        (eq. 13), d̂_o; the damper of the smooth law keeps r_min from them. A pair whose normal row
+        n̂ᵀJ_0p is zero (no command can change d_o, e.g. a point on the shoulder axis above the floor) is
         left out. They get no escape row (that of a
         blocked direction, :func:`~cobot_avoidance.geometry.repulsion_direction`): sliding along a plane
         never changes its distance, and a self pair whose relative normal row is blocked is one the arm

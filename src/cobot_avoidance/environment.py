@@ -41,13 +41,6 @@ with a ``candidates`` method, listed by :func:`sources`; neither the controller 
   not move with nothing near. Inside the hold the row only forbids closing further (ḋ_o ≥ 0); while an
   obstacle engages the arm it recovers the share a_max of the gap (:func:`~cobot_avoidance.laws.yielded`).
 
-None of these margins pushes the arm by itself (every candidate's ``recover`` is 0): inside its hold, with no
-obstacle engaged, a row only stops the gap closing (ḋ_o ≥ 0), so an arm started there (a start inside the floor's
-r_min, a forearm within r_min of the base) stays at rest instead of being driven out by its own margins, an
-unexpected motion at start-up (ISO 10218-1); while an obstacle engages the arm, which then moves anyway, each
-recovers the share a_max of its gap below the hold, a_max the largest activation of an obstacle's pair
-(:func:`~cobot_avoidance.laws.yielded`). The floor's hold itself stays r_min (it does not yield).
-
 Distances in [m]; the ``code`` of a candidate becomes ``Contact.obstacle``: :data:`FLOOR` for the
 floor, ``SELF - k`` for segment k of the robot itself (always negative: never an obstacle index).
 """
@@ -85,9 +78,8 @@ class Candidate:
         normal: Unit normal from P_o towards P_r.
         carrier: Joint carrying P_o (its velocity is that joint's point velocity); 0, the world, for a still P_o.
         hold: The gap the smooth law's damper keeps, in [m]; ``None``: r_min (the controller's).
-        recover: The share of the gap below ``hold`` the damper pushes back out of (``laws.Contact.recover``):
-            0 for every source, the arm's own margins never push it by themselves (module docstring);
-            :func:`~cobot_avoidance.laws.yielded` raises it while an obstacle engages the arm.
+        recover: The share of the gap below ``hold`` the damper pushes back out of (``laws.Contact.recover``;
+            0 for a :class:`CapsulePair`).
     """
 
     segment: int
@@ -99,7 +91,7 @@ class Candidate:
     normal: np.ndarray
     carrier: int = 0
     hold: float | None = None
-    recover: float = 0.0
+    recover: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -203,7 +195,7 @@ class Floor:
             p = a + x * (b - a)
             d = float(p[2]) - self.height - float(link_r[s])
             if d < below:
-                out.append(Candidate(int(s), FLOOR, d, x, p, np.array([p[0], p[1], self.height]), _UP, recover=0.0))
+                out.append(Candidate(int(s), FLOOR, d, x, p, np.array([p[0], p[1], self.height]), _UP))
         return out
 
 
@@ -252,7 +244,7 @@ class SelfPairs:
             s, o = int(self._near[k]), int(self._far[k])
             n = (p1[k] - p2[k]) / gap[k] if gap[k] > SELF_GAP_EPS else np.zeros(3)
             w = p2[k] + n * self._fitted[o]  # the other capsule's surface point nearest P_r
-            out.append(Candidate(s, SELF - o, float(d[k]), float(x[k]), p1[k], w, n, int(self._joints[o]), recover=0.0))
+            out.append(Candidate(s, SELF - o, float(d[k]), float(x[k]), p1[k], w, n, int(self._joints[o])))
         return out
 
     def _capsule_candidates(self, points, seg_a, seg_b, below) -> list[Candidate]:

@@ -48,10 +48,7 @@ and [m/s].
   sent broke them by up to 1 m/s, 6 cm into a still sphere). The arm's own margins (d_hold = r_min)
   on a link shrink by the activation of the obstacles pressing that link (:func:`yielded`), so that
   they do not hold it against a limb that comes on; the floor's does not (a link that gives way
-  towards the table is pinned there). None of them pushes the arm by itself: inside its hold, with no
-  obstacle engaged, the row only stops the gap closing (ḋ_o ≥ 0), so that an arm at rest stays at rest;
-  while an obstacle engages the arm they recover the share a_max of the gap, a_max the largest activation
-  of an obstacle's pair (``Contact.recover``, :func:`yielded`). With
+  towards the table is pinned there). With
   ``Params.task_yield`` (on in the safe presets) the task's feedback yields the same way
   (:func:`yielding_task`): ẋ_e + (1 − y) K e, y = min(1, 3 a), a the largest activation of an obstacle
   that is not a fixture (a box, a kind ``"fixture"``), so that an arm a limb pushed off its task does
@@ -128,11 +125,10 @@ class Contact:
             (:func:`hold_distance`). The floor and the robot's own links are held at r_min
             (:mod:`cobot_avoidance.environment`; a self-only capsule pair at its own hold).
         recover: The share, in [0, 1], of the gap below the hold distance that the damper pushes P_r back
-            out of (1, the default, an obstacle's pair: all of it). 0: inside the hold the row only keeps
-            d_o from closing (:func:`row_target` asks ḋ_o ≥ 0), so the pair never moves an arm at rest; the
-            arm's own margins (the floor, the self pairs and the self-only capsule pairs of
-            :mod:`cobot_avoidance.environment`) come with 0 and recover the share a_max only while an
-            obstacle engages the arm (:func:`yielded`).
+            out of (1, the default: all of it). 0: inside the hold the row only keeps d_o from closing
+            (:func:`row_target` asks ḋ_o ≥ 0), so the pair never moves an arm at rest; a robot's self-only
+            capsule pairs (:class:`~cobot_avoidance.environment.CapsulePair`, which bound its meshes from
+            outside) come with 0 and recover only while an obstacle engages the arm (:func:`yielded`).
     """
 
     segment: int
@@ -481,30 +477,24 @@ def row_target(c: Contact, inp: "LawInput") -> float:
 
 
 def yielded(engaged: Sequence[Contact]) -> list[Contact]:
-    """The engaged contacts with the arm's own margins (the floor's and the self pairs', obstacle < 0)
-    yielding to the obstacles that press the arm.
-
-    Hold: the hold distance of a self pair (obstacle <= SELF_CODE, held at r_min) is scaled by 1 − a, a
+    """The engaged contacts with the arm's own margins yielding to the obstacles that press the same
+    links: the hold distance of a self pair (obstacle <= SELF_CODE, held at r_min) scaled by 1 − a, a
     the largest activation a_v of an obstacle's pair on either of its two segments. With no obstacle at
     those links the arm keeps r_min from itself; with a limb at r_min of a link (a_v = 1) that link may
     give way towards another link down to contact of the capsules (hold 0, which the damper still
     keeps), instead of the two margins fighting while the limb comes on (both links move, so there is
-    room on the other side). Continuous in the state. The floor's hold does not yield: the table does
+    room on the other side). Continuous in the state. The floor's margin does not yield: the table does
     not move, and a link that gave way towards it was pinned there by the limb (issue 10's approach
     study, safe preset, mode I: seeds 0 and 340, the arm pressed 2.8 cm below the table
     top with the sphere in it; holding r_min, both clear it and mode I meets 2 -> 1 spheres in 200
     throws, held-out seeds 1 -> 0).
 
-    Recovery: the arm's own margins come with ``Contact.recover`` 0 (:mod:`cobot_avoidance.environment`):
-    with nothing near, an arm inside a margin's hold stays at rest (its row only stops the gap closing,
-    ḋ_o ≥ 0) instead of being pushed out by its own margins (an unexpected motion at start-up: 28 of the
-    approach study's 200 starts moved, up to 3.1 rad/s, pushed out of the floor's or a self pair's r_min).
-    While an obstacle engages the arm, which then moves anyway, each of them recovers the share a_max of
-    its gap below the hold, a_max the largest a_v of any obstacle's pair (the floor's too: at a_max = 1
-    it pushes back out as a margin that always recovered did, so a link an obstacle presses towards the
-    table is pushed back out of the table's hold as before). Without recovering, the UR5's study start
-    184 (self-only capsules 5.7 mm into each other, meshes 14 mm apart) slid into contact under a
-    sphere's push while the capsule distance held."""
+    A self pair that does not recover (``Contact.recover`` below 1: a robot's self-only capsule pairs)
+    recovers the share a_max of its gap below the hold, a_max the largest a_v of any obstacle's pair:
+    with nothing near, an arm inside such a hold stays at rest (it only stops closing); once an obstacle
+    engages, the arm moves anyway and restores the margin (issue: the UR5's study start 184, capsules
+    5.7 mm into each other with the meshes 14 mm apart, slid into contact under a sphere's push while the
+    capsule distance held)."""
     pressed: dict[int, float] = {}
     for c in engaged:
         if c.obstacle >= 0:
@@ -517,8 +507,7 @@ def yielded(engaged: Sequence[Contact]) -> list[Contact]:
         if c.obstacle <= SELF_CODE and c.hold is not None:  # the other link: segment SELF_CODE − code
             a = max(pressed.get(c.segment, 0.0), pressed.get(SELF_CODE - c.obstacle, 0.0))
             c = replace(c, hold=c.hold * (1.0 - a)) if a > 0.0 else c
-        if c.obstacle < 0 and c.recover < a_max:  # the floor's and the self pairs'
-            c = replace(c, recover=a_max)
+            c = replace(c, recover=a_max) if c.recover < a_max else c
         out.append(c)
     return out
 
