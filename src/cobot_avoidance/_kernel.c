@@ -1791,13 +1791,14 @@ static int extra_contacts(const Step *st, Contact *out)
         memcpy(c->point, cd->point, sizeof(c->point));
         memcpy(c->witness, cd->witness, sizeof(c->witness));
         memcpy(c->normal, cd->normal, sizeof(c->normal));
-        double v[3]; /* P_o's velocity under the previous command, for r and the escape's side */
+        /* P_o's velocity under the previous command, for r and the escape's side; relative to P_r's with
+         * radius_speed "relative", and always for the floor (its region from P_r's own speed,
+         * controller._extra_contacts; its normal is z, so the side is never read) */
+        const int relative = st->relative || cd->code == FLOOR_CODE;
+        double v[3];
         for (int i = 0; i < 3; i++)
-            v[i] = st->relative ? -dot_n(c->J0p + i * nj, st->last_qd, nj) : dot_n(Jo + i * nj, st->last_qd, nj);
-        double vr[3]; /* the floor's region from P_r's own speed (controller._extra_contacts) */
-        for (int i = 0; i < 3; i++)
-            vr[i] = cd->code == FLOOR_CODE ? -dot_n(c->J0p + i * nj, st->last_qd, nj) : v[i];
-        c->radius = safety_radius(sqrt(dot3(vr, vr)), st->prm);
+            v[i] = relative ? -dot_n(c->J0p + i * nj, st->last_qd, nj) : dot_n(Jo + i * nj, st->last_qd, nj);
+        c->radius = safety_radius(sqrt(dot3(v, v)), st->prm);
         c->activation = st->avoidance ? activation(c->distance, c->radius, st->prm->r_min) : 0.0;
         c->hold = cd->hold >= 0.0 ? cd->hold : st->prm->r_min;
         c->recover = cd->recover;

@@ -945,9 +945,9 @@ class Controller:
                 J_rel = point_jacobian(kin, int(self._seg_joint[s]), c.point) - J_o  # n̂ᵀ J_rel q̇ = ḋ_o
                 if float(np.abs(c.normal @ J_rel).max(initial=0.0)) < environment.IMMOBILE:
                     continue
-                speed_vec = -J_rel @ self.last_qd if p.radius_speed == "relative" else J_o @ self.last_qd
-                own = -J_rel @ self.last_qd if c.code == environment.FLOOR else speed_vec  # the floor: P_r's own
-                r = safety_radius(float(np.linalg.norm(own)), p)
+                relative = p.radius_speed == "relative" or c.code == environment.FLOOR  # the floor: P_r's own
+                speed_vec = -J_rel @ self.last_qd if relative else J_o @ self.last_qd
+                r = safety_radius(float(np.linalg.norm(speed_vec)), p)
                 a_v = activation(c.distance, r, p.r_min) if self.avoidance else 0.0
                 axis = kin.points[self._seg_b[s]] - kin.points[self._seg_a[s]]
                 direction = repulsion_direction(c.normal, axis, J_rel, speed_vec)[0]  # no escape (docstring)
