@@ -1622,7 +1622,7 @@ static int floor_candidates(const Step *st, double below, Candidate *out)
         c->normal[0] = c->normal[1] = 0.0;
         c->normal[2] = 1.0;
         c->hold = -1.0;
-        c->recover = 1.0;
+        c->recover = 0.0; /* environment.Candidate.recover: no source recovers by itself */
         n++;
     }
     return n;
@@ -1725,7 +1725,7 @@ static int self_candidates(const Step *st, double below, Candidate *out)
         c->distance = d;
         c->x = x;
         c->hold = -1.0;
-        c->recover = 1.0;
+        c->recover = 0.0;
         n++;
     }
     return n + capsule_candidates(st, below, out + n);
@@ -2157,25 +2157,42 @@ static double *add_row(Rows *R, const double *v, const double *J0p, int nj, doub
     return row;
 }
 
+/* laws.margin_recovery: the share of the gap below its hold that the arm's own margins recover, max over
+ * the engaged obstacle pairs (obstacle >= 0) of a_v min(1, |v_o| / MARGIN_RECOVER_SPEED), at most 1. */
+static double margin_recovery(Contact *const *engaged, int ne)
+{
+    double share = 0.0;
+    for (int i = 0; i < ne; i++) {
+        const Contact *e = engaged[i];
+        if (e->obstacle < 0 || !(e->activation > 0.0))
+            continue;
+        const double v = sqrt(dot3(e->velocity, e->velocity)) / MARGIN_RECOVER_SPEED;
+        const double s = e->activation * (v < 1.0 ? v : 1.0);
+        if (s > share)
+            share = s;
+    }
+    return share < 1.0 ? share : 1.0;
+}
+
 /* laws.yielded: the factor 1 - a of a self pair's hold distance, a the largest a_v of an obstacle's pair
  * (obstacle >= 0) among the engaged on either of its segments (the contact's and SELF_CODE - code); 1 for
- * an obstacle's own pair and for the floor's (the table does not move: its margin holds). */
-static double yielded(const Contact *c, Contact *const *engaged, int ne, double *recover)
+ * an obstacle's own pair and for the floor's (the table does not move: its margin holds). `recover`: the
+ * contact's Contact.recover, raised for the floor's and the self pairs' to `share` (margin_recovery) when
+ * an obstacle engages the arm. */
+static double yielded(const Contact *c, Contact *const *engaged, int ne, double share, double *recover)
 {
     *recover = c->recover;
-    if (c->obstacle > SELF_CODE)
+    if (c->obstacle >= 0)
         return 1.0;
-    Py_ssize_t other = SELF_CODE - c->obstacle;
-    double a = 0.0, a_max = 0.0; /* on the pair's two segments; on any (the recovered share) */
-    for (int i = 0; i < ne; i++) {
+    double a = 0.0; /* on the pair's two segments (self pairs) */
+    const Py_ssize_t other = SELF_CODE - c->obstacle;
+    for (int i = 0; i < ne && c->obstacle <= SELF_CODE; i++) {
         const Contact *e = engaged[i];
         if (e->obstacle >= 0 && (e->segment == c->segment || e->segment == other) && e->activation > a)
             a = e->activation;
-        if (e->obstacle >= 0 && e->activation > a_max)
-            a_max = e->activation;
     }
-    if (*recover < a_max)
-        *recover = a_max;
+    if (*recover < share)
+        *recover = share;
     return 1.0 - a;
 }
 
@@ -2208,9 +2225,10 @@ static double smooth_rows(const Step *st, Contact *const *engaged, int ne, const
     const int nj = st->ch->nj, held = st->mode == 1 ? 0 : (st->mode == 2 ? 2 : 3);
     double top = 0.0;
     R->count = 0;
+    const double share = margin_recovery(engaged, ne);
     for (int i = 0; i < ne; i++) {
         const Contact *c = engaged[i];
-        double recover, yield = yielded(c, engaged, ne, &recover);
+        double recover, yield = yielded(c, engaged, ne, share, &recover);
         double *row = add_row(R, c->direction, c->J0p, nj, PRIORITY_WEIGHT * c->activation, 1);
         R->b[R->count++] = row_target(st, c, row, yield, recover);
         if (c->escape_weight > 0.0) { /* the blocked row's push, across it */

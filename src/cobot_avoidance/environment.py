@@ -36,10 +36,18 @@ with a ``candidates`` method, listed by :func:`sources`; neither the controller 
   collision meshes of those parts, each on the line of one of the robot's segments, seen by the self
   clearance only (obstacles keep measuring the segment capsules). Same d_o, normal and witness as a
   segment pair, with the pair's own radii; the damper keeps the pair's ``hold`` but does not push it
-  apart by itself (``Contact.recover`` 0): the capsules bound the meshes from outside, so a configuration
-  inside the hold, or with the capsules overlapping, is not a collision, and an arm started there must
-  not move with nothing near. Inside the hold the row only forbids closing further (ḋ_o ≥ 0); while an
-  obstacle engages the arm it recovers the share a_max of the gap (:func:`~cobot_avoidance.laws.yielded`).
+  apart by itself: the capsules bound the meshes from outside, so a configuration inside the hold, or
+  with the capsules overlapping, is not a collision.
+
+No source pushes the arm out of its margin by itself (``Contact.recover`` 0): a floor's or a self pair's
+margin r_min is a margin, not a contact, and an arm at rest inside one (a start pose, or where an
+obstacle pushed it and stopped) must not move with nothing moving near it. Inside the hold the row only
+forbids closing further (ḋ_o ≥ 0); while a *moving* obstacle engages the arm, which moves anyway, the
+margins recover the share of the gap :func:`~cobot_avoidance.laws.margin_recovery` gives (a_v times the
+obstacle's speed over :data:`~cobot_avoidance.layout.MARGIN_RECOVER_SPEED`, at most 1). With full
+recovery always, 32 of the approach study's 200 start poses (seeds 0:200) moved with no obstacle at
+all, up to 3.9 rad/s; with the share a_v alone, an arm beside a sphere that had stopped 8 cm off crept
+out of the floor's margin at ~0.06 of the rate for seconds (issue 10's stop test).
 
 Distances in [m]; the ``code`` of a candidate becomes ``Contact.obstacle``: :data:`FLOOR` for the
 floor, ``SELF - k`` for segment k of the robot itself (always negative: never an obstacle index).
@@ -78,8 +86,9 @@ class Candidate:
         normal: Unit normal from P_o towards P_r.
         carrier: Joint carrying P_o (its velocity is that joint's point velocity); 0, the world, for a still P_o.
         hold: The gap the smooth law's damper keeps, in [m]; ``None``: r_min (the controller's).
-        recover: The share of the gap below ``hold`` the damper pushes back out of (``laws.Contact.recover``;
-            0 for a :class:`CapsulePair`).
+        recover: The share of the gap below ``hold`` the damper pushes back out of by itself
+            (``laws.Contact.recover``): 0 for every source (module docstring); the law raises it while a
+            moving obstacle engages the arm (:func:`~cobot_avoidance.laws.yielded`).
     """
 
     segment: int
@@ -91,7 +100,7 @@ class Candidate:
     normal: np.ndarray
     carrier: int = 0
     hold: float | None = None
-    recover: float = 1.0
+    recover: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -94,8 +94,9 @@ from .inverse import damped_pinv, damping_factor
 # asks (1 %); ORIENTATION_WEIGHT, the mode's held rotations' share of it; SMOOTH_MAX_PAIRS, the most
 # engaged pairs taken as rows; NEWTON_ITERATIONS, NEWTON_TOL, ARMIJO and MIN_STEP of the solve;
 # LSTSQ_RCOND of its least-squares systems.
-from .layout import (ARMIJO, LSTSQ_RCOND, MIN_STEP, NEWTON_ITERATIONS, NEWTON_TOL, NJ_MAX, PRIORITY_WEIGHT,
-                     ORIENTATION_WEIGHT, REDUNDANT_DAMPING, SELF_CODE, SMOOTH_MAX_PAIRS, TASK_YIELD_GAIN)
+from .layout import (ARMIJO, LSTSQ_RCOND, MARGIN_RECOVER_SPEED, MIN_STEP, NEWTON_ITERATIONS, NEWTON_TOL, NJ_MAX,
+                     PRIORITY_WEIGHT, ORIENTATION_WEIGHT, REDUNDANT_DAMPING, SELF_CODE, SMOOTH_MAX_PAIRS,
+                     TASK_YIELD_GAIN)
 
 #: Singular values below this are treated as zero in the exact null-space projectors.
 PROJECTOR_TOL = 1e-9
@@ -126,9 +127,9 @@ class Contact:
             (:mod:`cobot_avoidance.environment`; a self-only capsule pair at its own hold).
         recover: The share, in [0, 1], of the gap below the hold distance that the damper pushes P_r back
             out of (1, the default: all of it). 0: inside the hold the row only keeps d_o from closing
-            (:func:`row_target` asks ḋ_o ≥ 0), so the pair never moves an arm at rest; a robot's self-only
-            capsule pairs (:class:`~cobot_avoidance.environment.CapsulePair`, which bound its meshes from
-            outside) come with 0 and recover only while an obstacle engages the arm (:func:`yielded`).
+            (:func:`row_target` asks ḋ_o ≥ 0), so the pair never moves an arm at rest; the floor's and
+            the self pairs' (:mod:`~cobot_avoidance.environment`) come with 0 and recover only while a
+            moving obstacle engages the arm (:func:`yielded`, :func:`margin_recovery`).
     """
 
     segment: int
@@ -476,6 +477,23 @@ def row_target(c: Contact, inp: "LawInput") -> float:
                                                                 inp.delay)
 
 
+def margin_recovery(engaged: Sequence[Contact]) -> float:
+    """The share, in [0, 1], of the gap below its hold that the arm's own margins (the floor's, the self
+    pairs': ``Contact.recover`` 0) recover at this step: max over the engaged obstacle pairs
+    (``Contact.obstacle`` >= 0) of a_v · min(1, ‖v_o‖ / MARGIN_RECOVER_SPEED), v_o the obstacle's
+    velocity at P_o (``Contact.witness_velocity``, in [m/s]; relative to P_r with ``radius_speed =
+    "relative"``), :data:`~cobot_avoidance.layout.MARGIN_RECOVER_SPEED` 0.1 m/s. 0 with no obstacle
+    engaged, or with every engaged one at rest: an arm inside a margin then stays at rest (the row only
+    stops the gap closing). While an obstacle moves in, the arm moves anyway and restores its margins in
+    proportion to how close the obstacle is. Continuous in the state."""
+    share = 0.0
+    for c in engaged:
+        if c.obstacle >= 0 and c.activation > 0.0:
+            v = 0.0 if c.witness_velocity is None else float(np.linalg.norm(c.witness_velocity))
+            share = max(share, c.activation * min(1.0, v / MARGIN_RECOVER_SPEED))
+    return min(share, 1.0)
+
+
 def yielded(engaged: Sequence[Contact]) -> list[Contact]:
     """The engaged contacts with the arm's own margins yielding to the obstacles that press the same
     links: the hold distance of a self pair (obstacle <= SELF_CODE, held at r_min) scaled by 1 − a, a
@@ -489,25 +507,25 @@ def yielded(engaged: Sequence[Contact]) -> list[Contact]:
     top with the sphere in it; holding r_min, both clear it and mode I meets 2 -> 1 spheres in 200
     throws, held-out seeds 1 -> 0).
 
-    A self pair that does not recover (``Contact.recover`` below 1: a robot's self-only capsule pairs)
-    recovers the share a_max of its gap below the hold, a_max the largest a_v of any obstacle's pair:
-    with nothing near, an arm inside such a hold stays at rest (it only stops closing); once an obstacle
-    engages, the arm moves anyway and restores the margin (issue: the UR5's study start 184, capsules
-    5.7 mm into each other with the meshes 14 mm apart, slid into contact under a sphere's push while the
-    capsule distance held)."""
+    Every margin of the arm's own (floor and self pairs, ``Contact.recover`` 0: inside its hold the row
+    only stops the gap closing, so that an arm at rest there stays at rest) recovers the share
+    :func:`margin_recovery` of its gap while a moving obstacle engages the arm (issue: the UR5's study
+    start 184, capsules 5.7 mm into each other with the meshes 14 mm apart, slid into contact under a
+    sphere's push while the capsule distance held)."""
     pressed: dict[int, float] = {}
     for c in engaged:
         if c.obstacle >= 0:
             pressed[c.segment] = max(pressed.get(c.segment, 0.0), c.activation)
     if not pressed:
         return list(engaged)
-    a_max = max(pressed.values())
+    share = margin_recovery(engaged)
     out = []
     for c in engaged:
         if c.obstacle <= SELF_CODE and c.hold is not None:  # the other link: segment SELF_CODE − code
             a = max(pressed.get(c.segment, 0.0), pressed.get(SELF_CODE - c.obstacle, 0.0))
             c = replace(c, hold=c.hold * (1.0 - a)) if a > 0.0 else c
-            c = replace(c, recover=a_max) if c.recover < a_max else c
+        if c.obstacle < 0 and c.recover < share:
+            c = replace(c, recover=share)
         out.append(c)
     return out
 

@@ -149,6 +149,11 @@ REDUNDANT_DAMPING = 1e-5
 #: on issue 10's stop test (30 seeds, lagging robot): gain 1: 3 of 30 arms moving later than 0.3 s,
 #: gain 3: 0 (latest 0.19 s), gain 10: 0 (the same figures).
 TASK_YIELD_GAIN = 3.0
+#: The arm's own margins (floor, self pairs: :func:`cobot_avoidance.laws.margin_recovery`) recover the share
+#: a_v · min(1, v_o / MARGIN_RECOVER_SPEED) of their gap while an obstacle moving at v_o [m/s] engages the
+#: arm, in [m/s]: the paper's v_inf (0.1 m/s), the speed below which the ramp of Fig. 4a treats an obstacle
+#: as still. An obstacle at rest recovers nothing, so an arm beside it comes to rest (issue 10's stop test).
+MARGIN_RECOVER_SPEED = 0.1
 #: Share of a direction's acceleration capacity that one feedback term may plan to use for braking
 #: (the capacity is shared between the task and the repulsion rows), :mod:`cobot_avoidance.limits`.
 BRAKING_SHARE = 0.5
@@ -187,7 +192,8 @@ KERNEL_CONSTANTS: tuple[str, ...] = ("DIRECTION_EPS", "DROP_RCOND", "RHO_BLOCKED
                                      "PARALLEL_TOL", "BOX_TIE", "BOX_FACE_TIE", "PRIORITY_WEIGHT",
                                      "ORIENTATION_WEIGHT", "SMOOTH_MAX_PAIRS",
                                      "NEWTON_ITERATIONS", "NEWTON_TOL", "ARMIJO", "MIN_STEP", "LSTSQ_RCOND",
-                                     "REDUNDANT_DAMPING", "TASK_YIELD_GAIN", "BRAKING_SHARE", "LIMITED_TOL",
+                                     "REDUNDANT_DAMPING", "TASK_YIELD_GAIN", "MARGIN_RECOVER_SPEED", "BRAKING_SHARE",
+                                     "LIMITED_TOL",
                                      "FLOOR_CODE", "SELF_CODE",
                                      "IMMOBILE_ROW",
                                      "SELF_GAP_EPS", "SELF_PAIRS_MAX", "SELF_CAPSULES_MAX", "SSM_RANGE", "STILL_SPEED",
