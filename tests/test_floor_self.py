@@ -319,7 +319,8 @@ def test_a_self_pair_row_is_the_rate_of_change_of_the_distance_between_the_two_l
             if c.obstacle > environment.SELF:  # the floor
                 continue
             o = environment.SELF - c.obstacle
-            cap = None if c.recover else next(p for p in capsules if p.segment == (c.segment, o))
+            # a capsule pair's segments are a pair the segment pairs leave out (within r_min at q0)
+            cap = next((p for p in capsules if p.segment == (c.segment, o)), None)
             if _axis_distance(robot, q, c.segment, o, cap) < 1e-3:  # the axes meet: no derivative
                 continue
             rate = (_axis_distance(robot, q + h * qd, c.segment, o, cap)

@@ -142,8 +142,8 @@ def test_the_kernel_lists_the_reference_candidates(name, r_sup):
         np.testing.assert_allclose([x for _, _, _, x in got], [c.x for c in ref], rtol=0, atol=1e-9)
         slack = _bound_slack(ctrl, q)
         # the segment pairs' (the robot's self-only capsule pairs, which follow them, have no such bound)
-        listed = {(c.segment, environment.SELF - c.code) for c in ref if c.code <= environment.SELF and c.recover}
-        capsules += sum(not c.recover for c in ref)
+        listed = {(c.segment, environment.SELF - c.code) for c in ref if c.code <= environment.SELF and c.hold is None}
+        capsules += sum(c.hold is not None for c in ref)  # a capsule pair carries its own hold
         at_risk += sum(-0.01 < slack[p] < 0.0 for p in listed)
         just_skipped += sum(0.0 <= v < 0.01 for v in slack.values())
     assert (at_risk >= 5 or name != "panda") and just_skipped >= 5, (at_risk, just_skipped)
