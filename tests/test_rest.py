@@ -6,7 +6,8 @@ study's 200 start poses (seeds 0:200, the hold task at q0, no obstacle) moved by
 3.9 rad/s. Inside a margin the row now only stops the gap closing; the margins recover the share
 a_v · min(1, v_o / 0.1 m/s) of their gap while an obstacle moving at v_o engages the arm
 (:func:`cobot_avoidance.laws.margin_recovery`), so an arm beside an obstacle that stopped comes to rest
-too (issue 10's stop test, tests/test_task_yield.py).
+too (issue 10's stop test, tests/test_task_yield.py), and while the task drives a link into one at more
+than 0.01 m/s (:func:`cobot_avoidance.laws.task_pull`), so a task cannot press the arm into a margin.
 
 Oracles: the margins are measured here from the control points of tests/oracles.py (Pinocchio on a
 Data of its own) and the fitted link radii — the floor distance as the lower end's height less the
@@ -21,18 +22,19 @@ import pytest
 
 from cobot_avoidance import Controller, Obstacles, Params, Robot, Target, laws
 from cobot_avoidance.approach import approach_scenario
-from cobot_avoidance.layout import FLOOR_CODE, MARGIN_RECOVER_SPEED, SELF_CODE
+from cobot_avoidance.layout import FLOOR_CODE, MARGIN_RECOVER_SPEED, SELF_CODE, TASK_PULL_MIN
 from cobot_avoidance.link_radii import link_radii
 
-from oracles import SEGMENTS, Arm
+from oracles import B, SEGMENTS, Arm
 
 ROBOT = Robot.load("ur5")
 ARM = Arm(ROBOT)
 SAFE = Params.preset("safe")
 SSM = Params.preset("safe+ssm")
 LINK_R = link_radii(ROBOT)
-#: Study starts (approach_scenario seeds, band 0.1–0.5 m/s) inside the floor's margin (7, 8: the forearm
-#: 2.3 cm above the table) and inside self margins (35, 64: the wrist's capsules overlapping the base's).
+#: Study starts (approach_scenario seeds, band 0.1–0.5 m/s) inside the floor's margin (7, 8: the elbow end
+#: of the forearm 1.6 / 2.3 cm above the table) and inside self margins (35, 64: the forearm's capsule
+#: 2 cm into the base's).
 FLOOR_STARTS = (7, 8)
 SELF_STARTS = (35, 64)
 
@@ -42,26 +44,48 @@ def _q0(seed: int) -> np.ndarray:
 
 
 def _floor_distance(q: np.ndarray) -> float:
-    """Least height above the table (z = 0) of a movable segment's capsule, in [m]."""
+    """Least height above the table (z = 0) of a movable segment's capsule, in [m]: each segment's lower end
+    less its link's radius (the floor's d_o, environment.Floor), leaving out a segment whose lower end is
+    B (on the shoulder-lift axis: its height is fixed, and no command changes that distance; B–C's
+    capsule is 1.3 mm above the table there)."""
     pts = ARM.points(q)
-    return min(min(pts[a, 2], pts[b, 2]) - LINK_R[k] for k, (a, b, j) in enumerate(SEGMENTS) if j >= 2)
+    out = np.inf
+    for k, (a, b, j) in enumerate(SEGMENTS):
+        low = a if pts[a, 2] <= pts[b, 2] else b
+        if j >= 2 and low != B:
+            out = min(out, float(pts[low, 2] - LINK_R[k]))
+    return out
+
+
+def _segment_gap(pts: np.ndarray, i: int, k: int) -> float:
+    """Capsule–capsule distance of segments i and k, in [m], by sampling 401 points on each axis (the
+    closest points of two segments are within 1/400 of a length of two samples)."""
+    (a1, b1, _), (a2, b2, _) = SEGMENTS[i], SEGMENTS[k]
+    t = np.linspace(0.0, 1.0, 401)[:, None]
+    p = pts[a1] + t * (pts[b1] - pts[a1])
+    r = pts[a2] + t * (pts[b2] - pts[a2])
+    return float(np.sqrt(((p[:, None, :] - r[None, :, :]) ** 2).sum(-1)).min()) - LINK_R[i] - LINK_R[k]
+
+
+def _varying_pairs() -> list[tuple[int, int]]:
+    """Segment pairs carried by joints at least two apart whose distance changes with q (over 6 random
+    configurations): O–A|B–C, C1–D|E–F and D–E|F–G keep a constant distance, which no command changes."""
+    rng = np.random.default_rng(0)
+    qs = [rng.uniform(-np.pi, np.pi, 6) for _ in range(6)]
+    out = []
+    for i, (_, _, j1) in enumerate(SEGMENTS):
+        for k, (_, _, j2) in enumerate(SEGMENTS):
+            if k > i and abs(j1 - j2) >= 2:
+                gaps = [_segment_gap(ARM.points(q), i, k) for q in qs]
+                if max(gaps) - min(gaps) > 1e-6:
+                    out.append((i, k))
+    return out
 
 
 def _self_distance(q: np.ndarray) -> float:
-    """Least capsule–capsule distance of two segments carried by joints at least two apart, in [m], by
-    sampling 400 points on each axis (the closest points of two segments are within 1/400 of a length)."""
+    """Least capsule–capsule distance of two segments that can move relative to each other, in [m]."""
     pts = ARM.points(q)
-    t = np.linspace(0.0, 1.0, 401)[:, None]
-    best = np.inf
-    for i, (a1, b1, j1) in enumerate(SEGMENTS):
-        for k, (a2, b2, j2) in enumerate(SEGMENTS):
-            if k <= i or abs(j1 - j2) < 2:
-                continue
-            p = pts[a1] + t * (pts[b1] - pts[a1])
-            r = pts[a2] + t * (pts[b2] - pts[a2])
-            d = np.sqrt(((p[:, None, :] - r[None, :, :]) ** 2).sum(-1)).min() - LINK_R[i] - LINK_R[k]
-            best = min(best, float(d))
-    return best
+    return min(_segment_gap(pts, i, k) for i, k in _varying_pairs())
 
 
 def _hold_run(q: np.ndarray, params: Params, backend: str, steps: int = 1000) -> float:
@@ -107,20 +131,48 @@ def test_the_study_starts_never_move_with_nothing_near(kernel_built):
     assert moving == []
 
 
-def test_the_floor_margin_still_stops_a_task_pulling_the_arm_into_the_table(backend):
-    """From seed 7's start (forearm 2.3 cm above the table), a hold target 0.3 m below the tool: the
-    margin does not push the arm up, but the floor distance never decreases (by more than 0.1 mm, the
-    discretisation of one step)."""
+def test_a_task_pulling_the_arm_into_the_table_is_held_at_the_margins_edge_at_rest(backend):
+    """From seed 7's start (the forearm 1.6 cm above the table), a hold target 0.3 m below the tool: the
+    task drives the link into the floor's margin, so the margin recovers (laws.task_pull): the floor
+    distance never falls below its start, ends within 1 mm of r_min after 2 s, and the arm is at rest
+    there (‖q̇‖ < 1e-5 rad/s over the last 0.5 s). With the row only stopping the closing, the task's
+    pull leaked through it (0.5 mm in 20 s, and on)."""
     q = _q0(7)
     pose = ROBOT.ee_pose(q)
     target = Target.hold(pose.translation - np.array([0.0, 0.0, 0.3]), pose.rotation)
     ctrl = Controller(ROBOT, SAFE, "I", backend=backend)
     d0 = _floor_distance(q)
-    lowest = d0
-    for _ in range(500):
-        q = q + ctrl.step(q, target, Obstacles.empty()).qd * SAFE.dt
+    lowest, late = d0, 0.0
+    for k in range(2000):
+        qd = ctrl.step(q, target, Obstacles.empty()).qd
+        q = q + qd * SAFE.dt
         lowest = min(lowest, _floor_distance(q))
-    assert lowest > d0 - 1e-4
+        if k >= 1500:
+            late = max(late, float(np.linalg.norm(qd)))
+    assert d0 < SAFE.r_min - 0.02
+    assert lowest >= d0 - 1e-5
+    assert _floor_distance(q) == pytest.approx(SAFE.r_min, abs=1e-3)
+    assert late < 1e-5
+
+
+@pytest.mark.parametrize(("rate", "share"), [
+    (0.0, 0.0), (0.01, 0.0),   # at rest, or within the dead band TASK_PULL_MIN: nothing
+    (-0.5, 0.0),               # the task draws the link out of the margin: nothing
+    (0.015, 0.5),              # halfway between 0.01 and 0.02 m/s
+    (0.02, 1.0), (2.0, 1.0),
+])
+def test_the_task_pull_share_rises_from_0_at_0_01_m_s_to_1_at_0_02_m_s(rate, share):
+    """laws.task_pull by hand: (v − 0.01) / 0.01 within [0, 1], v = −d̂ᵀJ_0p q̇_task; here
+    d̂ = +z and J_0p moves P_r by (0, 0, q̇_1) m/s, so v = −q̇_1."""
+    assert TASK_PULL_MIN == 0.01
+    J0p = np.zeros((3, 6))
+    J0p[2, 0] = 1.0
+    c = laws.Contact(4, FLOOR_CODE, 0.02, np.zeros(3), np.zeros(3), J0p, np.array([0.0, 0.0, 1.0]), np.zeros(3),
+                     0.0, 0.15, 1.0, np.zeros(3), hold=0.05, recover=0.0)
+    qd = np.zeros(6)
+    qd[0] = -rate
+    assert laws.task_pull(c, qd) == pytest.approx(share, abs=1e-12)
+    assert laws.yielded([c], qd)[0].recover == pytest.approx(share, abs=1e-12)  # no obstacle needed
 
 
 # ---- the share, by hand ------------------------------------------------------------------------------
