@@ -1485,6 +1485,19 @@ static double iso_radius(const Step *st, Contact *c)
     return r < ISO_RADIUS_MAX ? r : ISO_RADIUS_MAX;
 }
 
+/* controller._floor_radius: r_min + S_p(1) of a floor pair with v_h = 0 (the table does not move), for
+ * the previous command, within [r_inf, ISO_RADIUS_MAX], in [m]; `normal` points from the table to P_r. */
+static double floor_radius(const Step *st, const double *normal, const double *J0p)
+{
+    const int nj = st->ch->nj;
+    double row[NJ_MAX], w, B;
+    normal_row(normal, J0p, nj, row);
+    motion_terms(row, st->last_qd, nj, &w, &B);
+    double r = st->prm->r_min + protective_separation(st, 0.0, w, B, stop_duration(st, st->last_qd));
+    r = r > st->prm->r_inf ? r : st->prm->r_inf;
+    return r < ISO_RADIUS_MAX ? r : ISO_RADIUS_MAX;
+}
+
 /* controller._iso_radius_bounds, the terms of the bound of S_p for the previous command: per segment
  * its faster end's speed times T_r plus B tau + B D / 2 (B from the larger column norm of the two ends'
  * J_0p), and T_r + tau + D (the factor of the obstacle's speed bound); iso_radius_bound combines them. */
@@ -1799,6 +1812,10 @@ static int extra_contacts(const Step *st, Contact *out)
         for (int i = 0; i < 3; i++)
             v[i] = relative ? -dot_n(c->J0p + i * nj, st->last_qd, nj) : dot_n(Jo + i * nj, st->last_qd, nj);
         c->radius = safety_radius(sqrt(dot3(v, v)), st->prm);
+        if (cd->code == FLOOR_CODE && st->iso) { /* and its stopping distance (controller._floor_radius) */
+            const double rf = floor_radius(st, cd->normal, c->J0p);
+            c->radius = rf > c->radius ? rf : c->radius;
+        }
         c->activation = st->avoidance ? activation(c->distance, c->radius, st->prm->r_min) : 0.0;
         c->hold = cd->hold >= 0.0 ? cd->hold : st->prm->r_min;
         c->recover = cd->recover;

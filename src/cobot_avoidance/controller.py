@@ -857,6 +857,17 @@ class Controller:
                                                self._reaction_time(), p.ssm_margin)
         return float(min(max(s_p[0], p.r_inf), separation.ISO_RADIUS_MAX))
 
+    def _floor_radius(self, normal: np.ndarray, J0p: np.ndarray) -> float:
+        """r_min + S_p(1) of a floor pair (eq. 1 with v_h = 0: the table does not move), within
+        [r_inf, ISO_RADIUS_MAX], in [m]: the arm's own reaction and stopping distance towards the table under
+        the previous command, beyond the hold r_min. With ``radius_model = "iso15066"`` a floor pair's
+        region is at least this, so that its row engages where braking must begin; the ramp of Fig. 4a
+        on P_r's speed stops at r_sup (15 cm), short of a link coming down at 1-2 m/s."""
+        p = self.params
+        s_p = separation.protective_separation(1.0, np.zeros(1), (-normal @ J0p)[None, :], self.last_qd,
+                                               self._stop_data, self._reaction_time(), p.ssm_margin)
+        return float(min(max(p.r_min + s_p[0], p.r_inf), separation.ISO_RADIUS_MAX))
+
     def _iso_radius_bounds(self, kin: Kinematics, obstacles: Obstacles) -> np.ndarray:
         """(S, M) upper bounds of each pair's r = S_p (:meth:`_iso_radius`), in [m], from bounds of its
         terms: a rigid segment's points move no faster than its faster end (the velocity is affine
@@ -948,6 +959,8 @@ class Controller:
                 relative = p.radius_speed == "relative" or c.code == environment.FLOOR  # the floor: P_r's own
                 speed_vec = -J_rel @ self.last_qd if relative else J_o @ self.last_qd
                 r = safety_radius(float(np.linalg.norm(speed_vec)), p)
+                if c.code == environment.FLOOR and p.radius_model == "iso15066":  # and its stopping distance
+                    r = max(r, self._floor_radius(c.normal, J_rel))
                 a_v = activation(c.distance, r, p.r_min) if self.avoidance else 0.0
                 axis = kin.points[self._seg_b[s]] - kin.points[self._seg_a[s]]
                 direction = repulsion_direction(c.normal, axis, J_rel, speed_vec)[0]  # no escape (docstring)
