@@ -10,6 +10,7 @@ from cobot_avoidance.approach import (AIMS, LEGACY, MESH_EXACT_BELOW, OBSTACLE_R
 from cobot_avoidance.geometry import segment_sphere_distances
 from cobot_avoidance.link_radii import link_radii
 from cobot_avoidance.params import Params
+from cobot_avoidance.robot import Robot
 
 
 @pytest.mark.parametrize("seed", range(12))
@@ -258,3 +259,14 @@ def test_cli_approach_tiny_or_absurd_speed_is_one_error_line_not_a_traceback(spe
     assert main(["approach", "--seeds", "0:1", "--speed", speed]) == 2
     err = capfd.readouterr().err
     assert err.startswith("error: --speed: ") and len(err.splitlines()) == 1 and "0.01 <= low" in err
+
+
+@pytest.mark.parametrize(("name", "what"), [("panda", "has 7 joints"), ("ur10", "no start pose")])
+def test_an_arm_the_study_cannot_draw_for_is_a_clear_input_error(name, what):
+    """The Panda (seven joints) crashed in Pinocchio's Jacobian with a six-number q; the UR10's fitted
+    shoulder capsule reaches below the table top in every pose, so no draw passed and a bare RuntimeError
+    came out (review 9). Both are an InputError naming the robot."""
+    from cobot_avoidance.errors import InputError
+    with pytest.raises(InputError, match=what) as err:
+        approach_scenario(0, (0.1, 0.5), Robot.load(name))
+    assert err.value.field == "robot"

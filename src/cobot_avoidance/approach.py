@@ -404,7 +404,7 @@ def random_configuration(robot: Robot, rng: np.random.Generator, sigma_min: floa
         if check.self_distance(q) < self_margin:
             continue
         return q, s
-    raise RuntimeError("no admissible configuration found")  # pragma: no cover
+    raise RuntimeError("no admissible configuration found")
 
 
 # --- the moving task's line ------------------------------------------------------------------------
@@ -819,11 +819,19 @@ def approach_scenario(seed: int, speeds: tuple[float, float] = (0.1, 0.5), robot
     _choice(aim, "aim", tuple(AIMS))
     lead_time = check_number(lead_time, "lead_time", minimum=0.0, maximum=10.0, allowed="0 to 10 s")
     robot = robot if robot is not None else Robot.load("ur5")
+    if robot.nv != 6:  # the draw of q0 and the segments aimed at are the UR arms' (six joints, SEGMENT_TABLE)
+        raise InputError("robot", f"{robot.name!r} has {robot.nv} joints", "a six-joint UR arm: the study draws its "
+                         "start poses and aimed segments for those (ur5, the default)")
     params = replace(params if params is not None else Params(), dt=dt)
     rng = np.random.default_rng(seed)
     r_sup = _r_sup_max(params)
     for _ in range(MAX_DRAWS):
-        q0, s_min = random_configuration(robot, rng)
+        try:
+            q0, s_min = random_configuration(robot, rng)
+        except RuntimeError:
+            raise InputError("robot", f"no start pose of {robot.name!r} in 10 000 draws passes the study's checks "
+                             "(sigma_min >= 0.05, every movable segment's fitted capsule above the table, meshes "
+                             "1 cm apart)", "an arm whose capsules can clear the table, e.g. ur5") from None
         ctx = _Context(robot, rng, speeds, aim, task, dt, lead_time, r_sup, q0, robot.kinematics(q0).points)
         got = _DRAWERS[obstacle](ctx)
         if got is None:
