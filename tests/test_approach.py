@@ -264,8 +264,8 @@ def test_cli_approach_tiny_or_absurd_speed_is_one_error_line_not_a_traceback(spe
 @pytest.mark.parametrize(("name", "what"), [("panda", "has 7 joints"), ("ur10", "no start pose")])
 def test_an_arm_the_study_cannot_draw_for_is_a_clear_input_error(name, what):
     """The Panda (seven joints) crashed in Pinocchio's Jacobian with a six-number q; the UR10's fitted
-    shoulder capsule reaches below the table top in every pose, so no draw passed and a bare RuntimeError
-    came out (review 9). Both are an InputError naming the robot."""
+    upper-arm capsule reaches 2.7 cm below the table top at the shoulder-lift axis in every pose, so no
+    draw passed and a bare RuntimeError came out (review 9). Both are an InputError naming the robot."""
     from cobot_avoidance.errors import InputError
     with pytest.raises(InputError, match=what) as err:
         approach_scenario(0, (0.1, 0.5), Robot.load(name))
