@@ -6,8 +6,7 @@ study's 200 start poses (seeds 0:200, the hold task at q0, no obstacle) moved by
 3.9 rad/s. Inside a margin the row now only stops the gap closing; the margins recover the share
 a_v · min(1, v_o / 0.1 m/s) of their gap while an obstacle moving at v_o engages the arm
 (:func:`cobot_avoidance.laws.margin_recovery`), so an arm beside an obstacle that stopped comes to rest
-too (issue 10's stop test, tests/test_task_yield.py), and while the task drives a link into one at more
-than 0.01 m/s (:func:`cobot_avoidance.laws.task_pull`), so a task cannot press the arm into a margin.
+too (issue 10's stop test, tests/test_task_yield.py).
 
 Oracles: the margins are measured here from the control points of tests/oracles.py (Pinocchio on a
 Data of its own) and the fitted link radii — the floor distance as the lower end's height less the
@@ -22,7 +21,7 @@ import pytest
 
 from cobot_avoidance import Controller, Obstacles, Params, Robot, Target, laws
 from cobot_avoidance.approach import approach_scenario
-from cobot_avoidance.layout import FLOOR_CODE, MARGIN_RECOVER_SPEED, SELF_CODE, TASK_PULL_MIN
+from cobot_avoidance.layout import FLOOR_CODE, MARGIN_RECOVER_SPEED, SELF_CODE
 from cobot_avoidance.link_radii import link_radii
 
 from oracles import B, SEGMENTS, Arm
@@ -131,48 +130,24 @@ def test_the_study_starts_never_move_with_nothing_near(kernel_built):
     assert moving == []
 
 
-def test_a_task_pulling_the_arm_into_the_table_is_held_at_the_margins_edge_at_rest(backend):
-    """From seed 7's start (the forearm 1.6 cm above the table), a hold target 0.3 m below the tool: the
-    task drives the link into the floor's margin, so the margin recovers (laws.task_pull): the floor
-    distance never falls below its start, ends within 1 mm of r_min after 2 s, and the arm is at rest
-    there (‖q̇‖ < 1e-5 rad/s over the last 0.5 s). With the row only stopping the closing, the task's
-    pull leaked through it (0.5 mm in 20 s, and on)."""
+def test_a_task_pulling_the_arm_into_the_table_is_held_near_where_it_was(backend):
+    """From seed 7's start (the forearm 2.4 cm above the table), a hold target 0.3 m below the tool: the
+    margin does not push the arm up (nothing moves near it), and the task does not pull it down by more
+    than 0.1 mm in 1 s. Not zero: the row is one term of a weighted least-squares problem, and the task's
+    pull leaks through it (0.025 mm/s on the kernel, measured over 20 s; docs/parameters.md)."""
     q = _q0(7)
     pose = ROBOT.ee_pose(q)
     target = Target.hold(pose.translation - np.array([0.0, 0.0, 0.3]), pose.rotation)
     ctrl = Controller(ROBOT, SAFE, "I", backend=backend)
     d0 = _floor_distance(q)
-    lowest, late = d0, 0.0
-    for k in range(2000):
-        qd = ctrl.step(q, target, Obstacles.empty()).qd
-        q = q + qd * SAFE.dt
-        lowest = min(lowest, _floor_distance(q))
-        if k >= 1500:
-            late = max(late, float(np.linalg.norm(qd)))
+    lowest = highest = d0
+    for _ in range(1000):
+        q = q + ctrl.step(q, target, Obstacles.empty()).qd * SAFE.dt
+        d = _floor_distance(q)
+        lowest, highest = min(lowest, d), max(highest, d)
     assert d0 < SAFE.r_min - 0.02
-    assert lowest >= d0 - 1e-5
-    assert _floor_distance(q) == pytest.approx(SAFE.r_min, abs=1e-3)
-    assert late < 1e-5
-
-
-@pytest.mark.parametrize(("rate", "share"), [
-    (0.0, 0.0), (0.01, 0.0),   # at rest, or within the dead band TASK_PULL_MIN: nothing
-    (-0.5, 0.0),               # the task draws the link out of the margin: nothing
-    (0.015, 0.5),              # halfway between 0.01 and 0.02 m/s
-    (0.02, 1.0), (2.0, 1.0),
-])
-def test_the_task_pull_share_rises_from_0_at_0_01_m_s_to_1_at_0_02_m_s(rate, share):
-    """laws.task_pull by hand: (v − 0.01) / 0.01 within [0, 1], v = −d̂ᵀJ_0p q̇_task; here
-    d̂ = +z and J_0p moves P_r by (0, 0, q̇_1) m/s, so v = −q̇_1."""
-    assert TASK_PULL_MIN == 0.01
-    J0p = np.zeros((3, 6))
-    J0p[2, 0] = 1.0
-    c = laws.Contact(4, FLOOR_CODE, 0.02, np.zeros(3), np.zeros(3), J0p, np.array([0.0, 0.0, 1.0]), np.zeros(3),
-                     0.0, 0.15, 1.0, np.zeros(3), hold=0.05, recover=0.0)
-    qd = np.zeros(6)
-    qd[0] = -rate
-    assert laws.task_pull(c, qd) == pytest.approx(share, abs=1e-12)
-    assert laws.yielded([c], qd)[0].recover == pytest.approx(share, abs=1e-12)  # no obstacle needed
+    assert lowest > d0 - 1e-4
+    assert highest < d0 + 1e-4
 
 
 # ---- the share, by hand ------------------------------------------------------------------------------

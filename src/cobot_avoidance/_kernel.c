@@ -2191,16 +2191,6 @@ static double margin_recovery(Contact *const *engaged, int ne)
     return share < 1.0 ? share : 1.0;
 }
 
-/* laws.task_pull: the share of its gap below the hold that a margin of the arm's own recovers because the
- * task's command `task_qd` drives the link into it along its row at v = -row . task_qd [m/s]:
- * (v - TASK_PULL_MIN) / TASK_PULL_MIN within [0, 1]. */
-static double task_pull(const double *row, const double *task_qd, int nj)
-{
-    const double rate = -dot_n(row, task_qd, nj);
-    const double s = (rate - TASK_PULL_MIN) / TASK_PULL_MIN;
-    return s > 0.0 ? (s < 1.0 ? s : 1.0) : 0.0;
-}
-
 /* laws.yielded: the factor 1 - a of a self pair's hold distance, a the largest a_v of an obstacle's pair
  * (obstacle >= 0) among the engaged on either of its segments (the contact's and SELF_CODE - code); 1 for
  * an obstacle's own pair and for the floor's (the table does not move: its margin holds). `recover`: the
@@ -2245,8 +2235,7 @@ static void yielding_task(const Step *st, Contact *const *engaged, int ne, doubl
 }
 
 /* laws.smooth_rows: each engaged pair's one-sided repulsion row (and its escape row where blocked),
- * weighted W a_v, the self pairs' margins yielding to the obstacles' and the arm's own margins recovering
- * while an obstacle moves in or the task drives into them (yielded, task_pull), then the mode's
+ * weighted W a_v, the self pairs' margins yielding to the obstacles' (yielded), then the mode's
  * rotation rows (equalities, weight W_o W max a_v, targets the yielding task's `rhs`). Returns max a_v. */
 static double smooth_rows(const Step *st, Contact *const *engaged, int ne, const double *rhs, Rows *R)
 {
@@ -2254,21 +2243,10 @@ static double smooth_rows(const Step *st, Contact *const *engaged, int ne, const
     double top = 0.0;
     R->count = 0;
     const double share = margin_recovery(engaged, ne);
-    double task_qd[NJ_MAX]; /* the task's own command J* rhs (laws.task_pull), once a margin is engaged */
-    int task_known = 0;
     for (int i = 0; i < ne; i++) {
         const Contact *c = engaged[i];
         double recover, yield = yielded(c, engaged, ne, share, &recover);
         double *row = add_row(R, c->direction, c->J0p, nj, PRIORITY_WEIGHT * c->activation, 1);
-        if (c->obstacle < 0) {
-            if (!task_known) {
-                double smin;
-                dls_solve(st->k.J, 6, nj, rhs, st->prm->eps, st->prm->lmax, task_qd, &smin);
-                task_known = 1;
-            }
-            const double pull = task_pull(row, task_qd, nj);
-            recover = recover > pull ? recover : pull;
-        }
         R->b[R->count++] = row_target(st, c, row, yield, recover);
         if (c->escape_weight > 0.0) { /* the blocked row's push, across it */
             row = add_row(R, c->escape, c->J0p, nj, PRIORITY_WEIGHT * c->activation * c->escape_weight, 1);

@@ -42,14 +42,14 @@ with a ``candidates`` method, listed by :func:`sources`; neither the controller 
 No source pushes the arm out of its margin by itself (``Contact.recover`` 0): a floor's or a self pair's
 margin r_min is a margin, not a contact, and an arm at rest inside one (a start pose, or where an
 obstacle pushed it and stopped) must not move with nothing moving near it. Inside the hold the row only
-forbids closing further (ḋ_o ≥ 0). The margins recover a share of the gap only while something drives
-the arm: a *moving* obstacle engaging it (:func:`~cobot_avoidance.laws.margin_recovery`: a_v times the
-obstacle's speed over :data:`~cobot_avoidance.layout.MARGIN_RECOVER_SPEED`, at most 1), or the task
-pulling the link into the margin faster than a dead band (:func:`~cobot_avoidance.laws.task_pull`). With
-full recovery always, 32 of the approach study's 200 start poses (seeds 0:200) moved with no obstacle at
+forbids closing further (ḋ_o ≥ 0); while a *moving* obstacle engages the arm, which moves anyway, the
+margins recover the share of the gap :func:`~cobot_avoidance.laws.margin_recovery` gives (a_v times the
+obstacle's speed over :data:`~cobot_avoidance.layout.MARGIN_RECOVER_SPEED`, at most 1). With full
+recovery always, 32 of the approach study's 200 start poses (seeds 0:200) moved with no obstacle at
 all, up to 3.9 rad/s; with the share a_v alone, an arm beside a sphere that had stopped 8 cm off crept
-out of the floor's margin at ~0.06 of the rate for seconds (issue 10's stop test); with no recovery from
-the task, a task pulling into the table leaked through the weighted row (0.5 mm in 20 s, and on).
+out of the floor's margin at ~0.06 of the rate for seconds (issue 10's stop test). The price: the row
+is one term of a weighted least-squares problem, so a task that keeps pulling a link into a margin leaks
+through ḋ_o ≥ 0 (0.025 mm/s with a hold 0.3 m below the tool of the UR5's study start 7; docs/parameters.md).
 
 Distances in [m]; the ``code`` of a candidate becomes ``Contact.obstacle``: :data:`FLOOR` for the
 floor, ``SELF - k`` for segment k of the robot itself (always negative: never an obstacle index).

@@ -96,7 +96,7 @@ from .inverse import damped_pinv, damping_factor
 # LSTSQ_RCOND of its least-squares systems.
 from .layout import (ARMIJO, LSTSQ_RCOND, MARGIN_RECOVER_SPEED, MIN_STEP, NEWTON_ITERATIONS, NEWTON_TOL, NJ_MAX,
                      PRIORITY_WEIGHT, ORIENTATION_WEIGHT, REDUNDANT_DAMPING, SELF_CODE, SMOOTH_MAX_PAIRS,
-                     TASK_PULL_MIN, TASK_YIELD_GAIN)
+                     TASK_YIELD_GAIN)
 
 #: Singular values below this are treated as zero in the exact null-space projectors.
 PROJECTOR_TOL = 1e-9
@@ -494,24 +494,7 @@ def margin_recovery(engaged: Sequence[Contact]) -> float:
     return min(share, 1.0)
 
 
-def task_pull(c: Contact, task_qd: np.ndarray | None) -> float:
-    """The share, in [0, 1], of its gap below the hold that a margin of the arm's own (floor, self pair)
-    recovers because the task drives the link into it: (v − TASK_PULL_MIN) / TASK_PULL_MIN within [0, 1]
-    (none below 0.01 m/s, all of it from 0.02 m/s), v = −d̂ᵀJ_0p q̇_task the rate at which the task's own
-    command closes the gap, in [m/s], q̇_task = J*(ẋ_e + K e) as the law takes it (yielding, time-scaled), in [rad/s]; 0
-    without it. A task at rest pulls nothing, and a pull below the dead band TASK_PULL_MIN (0.01 m/s) is
-    not recovered from, so an arm at rest stays at rest (:data:`~cobot_avoidance.layout.TASK_PULL_MIN`); a
-    task that keeps pulling a link into the margin is pushed back out to its edge, where the two balance
-    at rest (with the row only stopping the closing, the task's pull leaked through the weighted row:
-    0.5 mm in 20 s into the floor's margin of the UR5's study start 7, and on, with a hold 0.3 m below
-    the tool)."""
-    if task_qd is None:
-        return 0.0
-    rate = -float(c.direction @ c.J0p @ task_qd)
-    return min(1.0, max(0.0, (rate - TASK_PULL_MIN) / TASK_PULL_MIN))
-
-
-def yielded(engaged: Sequence[Contact], task_qd: np.ndarray | None = None) -> list[Contact]:
+def yielded(engaged: Sequence[Contact]) -> list[Contact]:
     """The engaged contacts with the arm's own margins yielding to the obstacles that press the same
     links: the hold distance of a self pair (obstacle <= SELF_CODE, held at r_min) scaled by 1 − a, a
     the largest activation a_v of an obstacle's pair on either of its two segments. With no obstacle at
@@ -525,24 +508,24 @@ def yielded(engaged: Sequence[Contact], task_qd: np.ndarray | None = None) -> li
     throws, held-out seeds 1 -> 0).
 
     Every margin of the arm's own (floor and self pairs, ``Contact.recover`` 0: inside its hold the row
-    only stops the gap closing, so that an arm at rest there stays at rest) recovers the larger of two
-    shares of its gap: :func:`margin_recovery`'s while a moving obstacle engages the arm (issue: the
-    UR5's study start 184, capsules 5.7 mm into each other with the meshes 14 mm apart, slid into contact
-    under a sphere's push while the capsule distance held), and :func:`task_pull`'s while the task
-    (``task_qd``, [rad/s]) drives the link into the margin."""
+    only stops the gap closing, so that an arm at rest there stays at rest) recovers the share
+    :func:`margin_recovery` of its gap while a moving obstacle engages the arm (issue: the UR5's study
+    start 184, capsules 5.7 mm into each other with the meshes 14 mm apart, slid into contact under a
+    sphere's push while the capsule distance held)."""
     pressed: dict[int, float] = {}
     for c in engaged:
         if c.obstacle >= 0:
             pressed[c.segment] = max(pressed.get(c.segment, 0.0), c.activation)
+    if not pressed:
+        return list(engaged)
     share = margin_recovery(engaged)
     out = []
     for c in engaged:
         if c.obstacle <= SELF_CODE and c.hold is not None:  # the other link: segment SELF_CODE − code
             a = max(pressed.get(c.segment, 0.0), pressed.get(SELF_CODE - c.obstacle, 0.0))
             c = replace(c, hold=c.hold * (1.0 - a)) if a > 0.0 else c
-        if c.obstacle < 0:
-            r = max(share, task_pull(c, task_qd))
-            c = replace(c, recover=r) if c.recover < r else c
+        if c.obstacle < 0 and c.recover < share:
+            c = replace(c, recover=share)
         out.append(c)
     return out
 
@@ -582,15 +565,10 @@ def smooth_rows(inp: LawInput, engaged: Sequence[Contact]) -> tuple[np.ndarray, 
     """The weighted rows of the smooth law: (A, b, w, one_sided) with rows A (K, n), targets b (K,),
     weights w (K,) and which rows are inequalities A_k q̇ >= b_k: the repulsion row of every engaged
     pair (and its escape row where its direction is blocked), the arm's own margins yielding to the
-    obstacles' and recovering while an obstacle moves in or the task drives into them (:func:`yielded`;
-    the task's command J*·``inp.task_rhs``, eq. 4, the yielding task's), then the mode's rotation rows
-    (equalities, weight ORIENTATION_WEIGHT · PRIORITY_WEIGHT · max a_v: below the repulsion, above the
-    task)."""
+    obstacles' (:func:`yielded`), then the mode's rotation rows (equalities, weight
+    ORIENTATION_WEIGHT · PRIORITY_WEIGHT · max a_v: below the repulsion, above the task)."""
     rows, targets, weights, ineq = [], [], [], []
-    task_qd = None  # the task's own command (task_pull), only where a margin of the arm's own is engaged
-    if any(c.obstacle < 0 for c in engaged):
-        task_qd = damped_pinv(inp.J, inp.eps, inp.lambda_max).matrix @ inp.task_rhs
-    for c in yielded(engaged, task_qd):
+    for c in yielded(engaged):
         b = row_target(c, inp)
         rows.append(c.direction @ c.J0p)
         targets.append(b)

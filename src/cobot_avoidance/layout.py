@@ -154,14 +154,6 @@ TASK_YIELD_GAIN = 3.0
 #: arm, in [m/s]: the paper's v_inf (0.1 m/s), the speed below which the ramp of Fig. 4a treats an obstacle
 #: as still. An obstacle at rest recovers nothing, so an arm beside it comes to rest (issue 10's stop test).
 MARGIN_RECOVER_SPEED = 0.1
-#: A task that drives a link into one of the arm's own margins at v > TASK_PULL_MIN [m/s] makes the margin
-#: recover the share (v − TASK_PULL_MIN) / TASK_PULL_MIN, at most 1: all of it from 0.02 m/s
-#: (:func:`cobot_avoidance.laws.task_pull`). Without the dead band an arm at rest inside a margin was not
-#: at rest: the task's pull of its own rounding (1e-14 m/s) made the margin push the arm out, the task
-#: pulled back harder, and the two grew into a 4 rad/s jump within 0.3 s (UR5 study starts 60 and 81).
-#: With the share reaching 1 only at 0.1 m/s, a self pair beside a stopped sphere recovered at a share of
-#: 0.3 and crept out for 0.5 s (issue 10's stop test, seed 13: 0.031 rad/s 0.3 s after the stop).
-TASK_PULL_MIN = 0.01
 #: Share of a direction's acceleration capacity that one feedback term may plan to use for braking
 #: (the capacity is shared between the task and the repulsion rows), :mod:`cobot_avoidance.limits`.
 BRAKING_SHARE = 0.5
@@ -200,8 +192,7 @@ KERNEL_CONSTANTS: tuple[str, ...] = ("DIRECTION_EPS", "DROP_RCOND", "RHO_BLOCKED
                                      "PARALLEL_TOL", "BOX_TIE", "BOX_FACE_TIE", "PRIORITY_WEIGHT",
                                      "ORIENTATION_WEIGHT", "SMOOTH_MAX_PAIRS",
                                      "NEWTON_ITERATIONS", "NEWTON_TOL", "ARMIJO", "MIN_STEP", "LSTSQ_RCOND",
-                                     "REDUNDANT_DAMPING", "TASK_YIELD_GAIN", "MARGIN_RECOVER_SPEED", "TASK_PULL_MIN",
-                                     "BRAKING_SHARE",
+                                     "REDUNDANT_DAMPING", "TASK_YIELD_GAIN", "MARGIN_RECOVER_SPEED", "BRAKING_SHARE",
                                      "LIMITED_TOL",
                                      "FLOOR_CODE", "SELF_CODE",
                                      "IMMOBILE_ROW",
