@@ -70,7 +70,10 @@ def _oracle(q, target, sphere, link_r, mode: str, floor_hold):
             up = np.array([0.0, 0.0, 1.0])
             assert _rho(up, J0p) >= layout.RHO_BLOCKED
             gap = d - floor_hold(a_seg)
-            rows.append(J0p[2]), targets.append(-np.sign(gap) * P.k_e * abs(gap)), weights.append(W * a_v)
+            # inside its hold the floor's row recovers the share a_v min(1, v / 0.1 m/s) of the gap, v the
+            # obstacle's speed (laws.margin_recovery): 0 beside this still sphere, so it only stops the closing
+            b_floor = -P.k_e * gap if gap >= 0.0 else 0.0
+            rows.append(J0p[2]), targets.append(b_floor), weights.append(W * a_v)
             ineq.append(True)
             top = max(top, a_v)
             floor_rows[s] = len(rows) - 1
@@ -110,9 +113,12 @@ def _low_state():
 @pytest.mark.parametrize("backend", ["kernel", "numpy"])
 @pytest.mark.parametrize("mode", ["I", "II", "III"])
 def test_a_floor_pair_beside_a_pressing_sphere_is_held_at_r_min_in_both_backends(backend, mode):
-    """The floor's pair on the forearm (d ≈ 0.05 m, a_v > 0) and the sphere's on the same link (a_v = 1):
+    """The floor's pair on the forearm (d ≈ 0.03 m, a_v > 0) and the sphere's on the same link (a_v = 1):
     the command minimises the problem whose floor row holds r_min (the patch), where that row is active,
-    and not the one whose floor row on the pressed link yields to r_min (1 − a) = 0 (the law before it)."""
+    and not the one whose floor row on the pressed link yields to r_min (1 − a) = 0 (the law before it).
+    The sphere is still, so inside r_min the floor's row asks the forearm no closer (ḋ ≥ 0) rather than
+    back up (tests/test_rest.py: an arm beside an obstacle at rest stays at rest); the yielding law's
+    row would let it come down at k_e d."""
     link_r, sphere, target = _low_state()
     ctrl = Controller(ROBOT, PARAMS, mode, backend=backend)
     assert ctrl.backend == backend
@@ -125,9 +131,40 @@ def test_a_floor_pair_beside_a_pressing_sphere_is_held_at_r_min_in_both_backends
     assert _kkt_residual(qd, holds, lo, hi) < 1e-9
     A, b = holds[0], holds[1]
     k = floor_rows[FOREARM]
-    assert b[k] == pytest.approx(PARAMS.k_e * (PARAMS.r_min - 0.0334), abs=0.01)  # asks the forearm up
-    assert A[k] @ qd >= b[k] - 0.01 * abs(b[k])  # and gets it (to the 1 % the task may bend a row)
-    assert _kkt_residual(qd, yields, lo, hi) > 1e-6  # the oracle tells the two laws apart
+    assert b[k] == 0.0 and yields[1][k] == pytest.approx(-PARAMS.k_e * 0.0334, abs=0.01)  # no closer / down
+    assert A[k] @ qd >= -1e-3  # and gets it (to the 1 mm/s the task may bend a row)
+    # at rest the two laws coincide (q̇ = 0 meets both); the moving case below tells them apart
+
+
+@pytest.mark.parametrize("backend", ["kernel", "numpy"])
+@pytest.mark.parametrize("mode", ["I", "II", "III"])
+def test_a_floor_pair_beside_a_moving_sphere_asks_the_forearm_back_up_to_r_min(backend, mode):
+    """The low pose with a sphere 4 cm beside the forearm's capsule (horizontally, at 60 % of its length;
+    a_v = 1) sliding along it at 0.3 m/s: the floor's margin recovers all of its gap (laws.margin_recovery:
+    a_v · min(1, 0.3 / 0.1) = 1), so its row on the forearm asks it up at k_e (r_min − d) = 20 · (0.05 −
+    0.0334) ≈ 0.33 m/s, d the forearm's lower end's height less its radius (oracle kinematics), and the
+    command gets it (to the 1 % the task may bend a row). Up is across the sphere's normal, so its row
+    does not fight it. A floor margin that yielded to the sphere (hold r_min (1 − a) = 0) would let the
+    forearm come down at k_e d instead."""
+    link_r = Controller(ROBOT, PARAMS, "I", backend="numpy")._link_r
+    pts = ARM.points(Q_LOW)
+    i, j, joint = SEGMENTS[FOREARM]
+    axis = (pts[j] - pts[i]) / np.linalg.norm(pts[j] - pts[i])
+    side = np.cross(axis, [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    radius = 0.03
+    centre = pts[i] + 0.6 * (pts[j] - pts[i]) + side * (link_r[FOREARM] + 0.04 + radius)
+    p, R = ARM.ee_pose(Q_LOW)
+    ctrl = Controller(ROBOT, PARAMS, mode, backend=backend)
+    res = ctrl.step(Q_LOW, Target.hold(p, R), Obstacles.from_arrays([centre], velocities=[0.3 * axis],
+                                                                     radii=[radius]))
+    qd = res.qd_unsaturated
+    low = pts[i] if pts[i][2] < pts[j][2] else pts[j]
+    d = float(low[2]) - link_r[FOREARM]
+    assert d == pytest.approx(0.0334, abs=5e-4)
+    want = PARAMS.k_e * (PARAMS.r_min - d)
+    up = ARM.point_jacobian(Q_LOW, joint, low)[2] @ qd  # the forearm's lower end's vertical speed
+    assert up >= want * 0.99
 
 
 @pytest.mark.parametrize("mode", ["II", "III"])
