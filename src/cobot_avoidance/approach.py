@@ -391,7 +391,8 @@ def _checker(robot: Robot) -> _Checker:
 
 def random_configuration(robot: Robot, rng: np.random.Generator, sigma_min: float = 0.05,
                          self_margin: float = 0.01, max_tries: int = 10_000) -> tuple[np.ndarray, float]:
-    """A random q₀ away from singularities, self-intersection and the floor; returns (q₀, σ_min)."""
+    """A random q₀ away from singularities, self-intersection and the floor; returns (q₀, σ_min). An arm
+    with none in ``max_tries`` draws is an InputError naming the robot."""
     check = _checker(robot)
     for _ in range(max_tries):
         q = np.concatenate([rng.uniform(-np.pi, np.pi, 1), rng.uniform(-np.pi, 0.0, 1), rng.uniform(-np.pi, np.pi, 4)])
@@ -404,7 +405,10 @@ def random_configuration(robot: Robot, rng: np.random.Generator, sigma_min: floa
         if check.self_distance(q) < self_margin:
             continue
         return q, s
-    raise RuntimeError("no admissible configuration found")
+    raise InputError("robot", f"no start pose of {robot.name!r} in {max_tries:,} draws passes the study's checks "
+                     f"(sigma_min >= {sigma_min}, every movable segment's fitted capsule above the table, meshes "
+                     f"{self_margin * 100:g} cm apart)".replace(",", " ", 1),
+                     "an arm whose capsules can clear the table, e.g. ur5")
 
 
 # --- the moving task's line ------------------------------------------------------------------------
@@ -826,12 +830,7 @@ def approach_scenario(seed: int, speeds: tuple[float, float] = (0.1, 0.5), robot
     rng = np.random.default_rng(seed)
     r_sup = _r_sup_max(params)
     for _ in range(MAX_DRAWS):
-        try:
-            q0, s_min = random_configuration(robot, rng)
-        except RuntimeError:
-            raise InputError("robot", f"no start pose of {robot.name!r} in 10 000 draws passes the study's checks "
-                             "(sigma_min >= 0.05, every movable segment's fitted capsule above the table, meshes "
-                             "1 cm apart)", "an arm whose capsules can clear the table, e.g. ur5") from None
+        q0, s_min = random_configuration(robot, rng)
         ctx = _Context(robot, rng, speeds, aim, task, dt, lead_time, r_sup, q0, robot.kinematics(q0).points)
         got = _DRAWERS[obstacle](ctx)
         if got is None:
